@@ -1,0 +1,433 @@
+//! The disturbance-observer (DOB) controller of the paper's Fig. 3, eqs. (15)–(21).
+//!
+//! Per channel i of `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]` (diagonal nominal inertia `M_n,i`):
+//! - velocity estimate by the low-pass differentiator `ŷ̇ = g_v s/(s + g_v) · y`
+//!   (the paper's `Q_v(s)`), discretised exactly for a zero-order-hold input and read as the
+//!   rate of the filtered signal, so it is unbiased on ramps;
+//! - outer PD (eq. 20): `q̈_des = q̈_ref + K_P e + K_D ė`, `e = q_ref − q`;
+//! - desired input (eq. 19): `τ_des = M_n q̈_des`;
+//! - disturbance estimate (eq. 21): `τ̂_dis = g M_n (q̇_des − q̇)`, `q̇_des = ∫ q̈_des dt`,
+//!   which is eq. (16) `τ̂_dis = (g/s)(τ_des − M_n q̈)` in closed form; the integral starts so
+//!   that `τ̂_dis` equals the gravity load (the hover value) at reset;
+//! - applied input (eq. 18): `τ = τ_des + τ̂_dis`.
+//!
+//! The ζ loop (`[X, Y, Z, ψ, θ1, θ2]`) gives `τ_ζ = [F_X, F_Y, F_Z, τ_ψ, τ_1, τ_2]`; eq. (17)
+//! turns `F_X, F_Y, F_Z` into the σ references `[θ_ref, φ_ref]`; the σ loop of the same form
+//! gives `[τ_θ, τ_φ]`. Total thrust is `T = F_Z / (cos φ cos θ)`, body torques are
+//! `n_b = E(φ,θ)⁻ᵀ [τ_φ, τ_θ, τ_ψ]` (the generalised Euler torques mapped through the
+//! Euler-rate matrix `ω_b = E η̇`), and the [mixer](super::mixer) distributes them.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::mixer::mix;
+use crate::dynamics::{GenVec, Inputs, crba::paper_velocity_jacobian, rnea};
+use crate::error::{Error, Result};
+use crate::kinematics::{rot_zyx, wrap_angle};
+use crate::model::Model;
+
+/// Gains of the DOB controller. ζ arrays are `[X, Y, Z, ψ, θ1, θ2]`, σ arrays `[θ, φ]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DobGains {
+    /// Nominal inertia `M_n,ζ` (kg or kg·m²).
+    pub mn_zeta: [f64; 6],
+    /// Proportional gains `K_P,ζ` (1/s²).
+    pub kp_zeta: [f64; 6],
+    /// Derivative gains `K_D,ζ` (1/s).
+    pub kd_zeta: [f64; 6],
+    /// DOB bandwidths `g_ζ` (rad/s).
+    pub g_zeta: [f64; 6],
+    /// Velocity-filter cut-offs `g_v,ζ` (rad/s).
+    pub gv_zeta: [f64; 6],
+    /// Nominal inertia `M_n,σ`.
+    pub mn_sigma: [f64; 2],
+    /// Proportional gains `K_P,σ`.
+    pub kp_sigma: [f64; 2],
+    /// Derivative gains `K_D,σ`.
+    pub kd_sigma: [f64; 2],
+    /// DOB bandwidths `g_σ`.
+    pub g_sigma: [f64; 2],
+    /// Velocity-filter cut-offs `g_v,σ`.
+    pub gv_sigma: [f64; 2],
+    /// Limit on the tilt reference |σ_ref| (rad); a safety limit, not in the paper.
+    pub max_tilt: f64,
+}
+
+/// Named gain presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GainPreset {
+    /// Table 1 of the paper.
+    Paper,
+    /// Gains that stabilise the `qms` plant under the paper's noise (see README).
+    #[default]
+    Tuned,
+}
+
+impl std::str::FromStr for GainPreset {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "tuned" => Ok(Self::Tuned),
+            other => Err(Error::input(
+                "gains",
+                format!("unknown gain preset `{other}` (known: paper, tuned)"),
+            )),
+        }
+    }
+}
+
+impl DobGains {
+    /// Table 1 of the paper.
+    pub fn paper() -> Self {
+        Self {
+            mn_zeta: [2.0, 2.0, 2.0, 0.5, 0.5, 0.5],
+            kp_zeta: [10.0, 10.0, 20.0, 10.0, 10.0, 10.0],
+            kd_zeta: [7.0, 7.0, 15.0, 10.0, 10.0, 10.0],
+            g_zeta: [1.0; 6],
+            gv_zeta: [100.0; 6],
+            mn_sigma: [0.5, 0.5],
+            kp_sigma: [7.0, 7.0],
+            kd_sigma: [3.0, 3.0],
+            g_sigma: [1.0; 2],
+            gv_sigma: [100.0; 2],
+            max_tilt: 0.6,
+        }
+    }
+
+    /// The `tuned` preset (see the README for the eq. (33) reasoning).
+    pub fn tuned() -> Self {
+        Self {
+            mn_zeta: [1.3, 1.3, 1.3, 0.03, 0.01, 0.003],
+            kp_zeta: [4.0, 4.0, 6.0, 6.0, 40.0, 40.0],
+            kd_zeta: [4.0, 4.0, 5.0, 5.0, 12.0, 12.0],
+            g_zeta: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0],
+            gv_zeta: [20.0, 20.0, 20.0, 40.0, 40.0, 40.0],
+            mn_sigma: [0.02, 0.02],
+            kp_sigma: [150.0, 150.0],
+            kd_sigma: [25.0, 25.0],
+            g_sigma: [10.0, 10.0],
+            gv_sigma: [60.0, 60.0],
+            max_tilt: 0.6,
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(p: GainPreset) -> Self {
+        match p {
+            GainPreset::Paper => Self::paper(),
+            GainPreset::Tuned => Self::tuned(),
+        }
+    }
+
+    /// Checks that every gain is finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        let groups: [(&str, &[f64]); 10] = [
+            ("mn_zeta", &self.mn_zeta),
+            ("kp_zeta", &self.kp_zeta),
+            ("kd_zeta", &self.kd_zeta),
+            ("g_zeta", &self.g_zeta),
+            ("gv_zeta", &self.gv_zeta),
+            ("mn_sigma", &self.mn_sigma),
+            ("kp_sigma", &self.kp_sigma),
+            ("kd_sigma", &self.kd_sigma),
+            ("g_sigma", &self.g_sigma),
+            ("gv_sigma", &self.gv_sigma),
+        ];
+        for (name, vals) in groups {
+            for (k, v) in vals.iter().enumerate() {
+                if !(v.is_finite() && *v > 0.0) {
+                    return Err(Error::config(
+                        format!("gains.{name}[{k}]"),
+                        format!("must be finite and > 0, got {v}"),
+                    ));
+                }
+            }
+        }
+        if !(self.max_tilt.is_finite() && self.max_tilt > 0.0 && self.max_tilt < 1.5) {
+            return Err(Error::config("gains.max_tilt", "must be in (0, 1.5) rad"));
+        }
+        Ok(())
+    }
+}
+
+/// One DOB channel: velocity filter, inner DOB loop (eqs. 18–21) and its state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DobChannel {
+    /// Nominal inertia.
+    pub mn: f64,
+    /// DOB bandwidth g.
+    pub g: f64,
+    /// Velocity-filter cut-off g_v.
+    pub gv: f64,
+    filtered: f64,
+    qdot_des: f64,
+    qdot_hat: f64,
+}
+
+impl DobChannel {
+    /// A channel at rest at `q` whose disturbance estimate starts at `tau_dis0`.
+    pub fn new(mn: f64, g: f64, gv: f64, q: f64, tau_dis0: f64) -> Self {
+        Self {
+            mn,
+            g,
+            gv,
+            filtered: q,
+            qdot_des: tau_dis0 / (g * mn),
+            qdot_hat: 0.0,
+        }
+    }
+
+    /// Updates the velocity filter with the measurement `q` and returns `q̇̂`.
+    #[inline]
+    pub fn estimate_velocity(&mut self, q: f64, dt: f64) -> f64 {
+        let alpha = 1.0 - (-self.gv * dt).exp();
+        let step = alpha * (q - self.filtered);
+        self.filtered += step;
+        self.qdot_hat = step / dt;
+        self.qdot_hat
+    }
+
+    /// The last velocity estimate.
+    #[inline]
+    pub fn velocity(&self) -> f64 {
+        self.qdot_hat
+    }
+
+    /// Inner loop for a desired acceleration: returns `(τ, τ_des, τ̂_dis)` and integrates
+    /// `q̇_des`.
+    #[inline]
+    pub fn inner(&mut self, qdd_des: f64, dt: f64) -> (f64, f64, f64) {
+        let tau_des = self.mn * qdd_des; // eq. (19)
+        let tau_dis = self.g * self.mn * (self.qdot_des - self.qdot_hat); // eq. (21)
+        self.qdot_des += qdd_des * dt;
+        (tau_des + tau_dis, tau_des, tau_dis)
+    }
+
+    /// Current disturbance estimate `τ̂_dis` (before the next update).
+    pub fn disturbance(&self) -> f64 {
+        self.g * self.mn * (self.qdot_des - self.qdot_hat)
+    }
+}
+
+/// Outer PD law, eq. (20).
+#[inline]
+pub fn outer_pd(kp: f64, kd: f64, e: f64, e_dot: f64, qdd_ref: f64) -> f64 {
+    qdd_ref + kp * e + kd * e_dot
+}
+
+/// Everything one controller call produced.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DobOutput {
+    /// Actuator inputs, within the actuator limits.
+    pub inputs: Inputs,
+    /// `τ_ζ = [F_X, F_Y, F_Z, τ_ψ, τ_1, τ_2]` before saturation.
+    pub tau_zeta: [f64; 6],
+    /// `[τ_θ, τ_φ]`.
+    pub tau_sigma: [f64; 2],
+    /// σ references `[θ_ref, φ_ref]` (eq. 17, after the tilt limit).
+    pub sigma_ref: [f64; 2],
+    /// The ζ desired accelerations used.
+    pub qdd_des_zeta: [f64; 6],
+    /// Whether the mixer had to modify the demand.
+    pub rotor_saturated: bool,
+    /// Whether each joint torque was clipped.
+    pub joint_saturated: [bool; 2],
+    /// Whether the tilt reference was limited.
+    pub tilt_limited: bool,
+}
+
+/// The full DOB controller: ζ and σ loops, eq. (17) and the mixer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DobController {
+    /// Gains in use.
+    pub gains: DobGains,
+    zeta: [DobChannel; 6],
+    sigma: [DobChannel; 2],
+    psi_unwrapped: f64,
+}
+
+/// Gravity load `G(q)` in the paper's coordinates for the nominal model (used as the DOB's
+/// hover value at reset).
+pub fn gravity_load_paper(model: &Model, payload_kg: f64, q: &[f64; 8]) -> [f64; 8] {
+    let r = rot_zyx(q[3], q[4], q[5]);
+    let h = rnea(
+        model,
+        payload_kg,
+        &r,
+        [q[6], q[7]],
+        &GenVec::zeros(),
+        &GenVec::zeros(),
+        true,
+    );
+    let g = paper_velocity_jacobian(q).transpose() * h;
+    [g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7]]
+}
+
+impl DobController {
+    /// A controller reset at the measured paper coordinates `q_meas`, its disturbance
+    /// estimates starting at the gravity load of the model holding `payload_kg`.
+    pub fn new(gains: DobGains, model: &Model, q_meas: &[f64; 8], payload_kg: f64) -> Result<Self> {
+        gains.validate()?;
+        if q_meas.iter().any(|v| !v.is_finite()) {
+            return Err(Error::input("q_meas", "contains a non-finite value"));
+        }
+        let gl = gravity_load_paper(model, payload_kg, q_meas);
+        let zi = [0usize, 1, 2, 5, 6, 7];
+        let zeta = std::array::from_fn(|k| {
+            DobChannel::new(
+                gains.mn_zeta[k],
+                gains.g_zeta[k],
+                gains.gv_zeta[k],
+                q_meas[zi[k]],
+                gl[zi[k]],
+            )
+        });
+        let si = [4usize, 3];
+        let sigma = std::array::from_fn(|k| {
+            DobChannel::new(
+                gains.mn_sigma[k],
+                gains.g_sigma[k],
+                gains.gv_sigma[k],
+                q_meas[si[k]],
+                gl[si[k]],
+            )
+        });
+        Ok(Self {
+            gains,
+            zeta,
+            sigma,
+            psi_unwrapped: q_meas[5],
+        })
+    }
+
+    /// ζ of a measurement, with ψ unwrapped continuously from the previous call.
+    fn measured_zeta(&mut self, q: &[f64; 8]) -> [f64; 6] {
+        self.psi_unwrapped += wrap_angle(q[5] - self.psi_unwrapped);
+        [q[0], q[1], q[2], self.psi_unwrapped, q[6], q[7]]
+    }
+
+    /// The current velocity estimates of ζ.
+    pub fn zeta_velocity(&self) -> [f64; 6] {
+        self.zeta.map(|c| c.velocity())
+    }
+
+    /// One call tracking the ζ reference `(ζ_ref, ζ̇_ref, ζ̈_ref)` from the measured paper
+    /// coordinates, with the outer PD of eq. (20).
+    pub fn step(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
+        dt: f64,
+    ) -> DobOutput {
+        let zeta = self.measured_zeta(q_meas);
+        let mut qdd = [0.0; 6];
+        for k in 0..6 {
+            let v = self.zeta[k].estimate_velocity(zeta[k], dt);
+            qdd[k] = outer_pd(
+                self.gains.kp_zeta[k],
+                self.gains.kd_zeta[k],
+                zeta_ref.0[k] - zeta[k],
+                zeta_ref.1[k] - v,
+                zeta_ref.2[k],
+            );
+        }
+        self.inner_loops(model, q_meas, &qdd, dt)
+    }
+
+    /// One call from externally given ζ desired accelerations (the `dob` action mode).
+    pub fn step_acceleration(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        qdd_des_zeta: &[f64; 6],
+        dt: f64,
+    ) -> DobOutput {
+        let zeta = self.measured_zeta(q_meas);
+        for k in 0..6 {
+            self.zeta[k].estimate_velocity(zeta[k], dt);
+        }
+        self.inner_loops(model, q_meas, qdd_des_zeta, dt)
+    }
+
+    fn inner_loops(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        qdd_des: &[f64; 6],
+        dt: f64,
+    ) -> DobOutput {
+        let mut tau_zeta = [0.0; 6];
+        for k in 0..6 {
+            tau_zeta[k] = self.zeta[k].inner(qdd_des[k], dt).0;
+        }
+        // Eq. (17): σ_ref = (1/F_Z) [[cψ, sψ], [sψ, −cψ]] [F_X, F_Y].
+        let psi = q_meas[5];
+        let (sps, cps) = psi.sin_cos();
+        let fz = tau_zeta[2].max(1e-3);
+        let mut sigma_ref = [
+            (cps * tau_zeta[0] + sps * tau_zeta[1]) / fz,
+            (sps * tau_zeta[0] - cps * tau_zeta[1]) / fz,
+        ];
+        let tilt = sigma_ref[0].hypot(sigma_ref[1]);
+        let tilt_limited = tilt > self.gains.max_tilt;
+        if tilt_limited {
+            let s = self.gains.max_tilt / tilt;
+            sigma_ref = sigma_ref.map(|v| v * s);
+        }
+        // σ loop, σ = [θ, φ].
+        let sigma_meas = [q_meas[4], q_meas[3]];
+        let mut tau_sigma = [0.0; 2];
+        for k in 0..2 {
+            let v = self.sigma[k].estimate_velocity(sigma_meas[k], dt);
+            let qdd = outer_pd(
+                self.gains.kp_sigma[k],
+                self.gains.kd_sigma[k],
+                sigma_ref[k] - sigma_meas[k],
+                -v,
+                0.0,
+            );
+            tau_sigma[k] = self.sigma[k].inner(qdd, dt).0;
+        }
+        // Thrust and body torques.
+        let (phi, theta) = (q_meas[3], q_meas[4]);
+        let (sp, cp) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        let thrust = tau_zeta[2] / (cp * ct).max(0.2);
+        let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
+        let tau_euler = Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]);
+        let n_b = e
+            .transpose()
+            .lu()
+            .solve(&tau_euler)
+            .unwrap_or_else(|| tau_euler);
+        let mixed = mix(model, thrust, &n_b);
+        let lim = model.config.joints.torque_limit;
+        let joint = [tau_zeta[4], tau_zeta[5]].map(|t| {
+            if t.is_finite() {
+                t.clamp(-lim, lim)
+            } else {
+                0.0
+            }
+        });
+        DobOutput {
+            inputs: Inputs {
+                rotor: mixed.rotor,
+                joint,
+            },
+            tau_zeta,
+            tau_sigma,
+            sigma_ref,
+            qdd_des_zeta: *qdd_des,
+            rotor_saturated: mixed.saturated,
+            joint_saturated: [
+                tau_zeta[4].abs() > lim || !tau_zeta[4].is_finite(),
+                tau_zeta[5].abs() > lim || !tau_zeta[5].is_finite(),
+            ],
+            tilt_limited,
+        }
+    }
+}

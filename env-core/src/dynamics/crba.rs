@@ -1,0 +1,76 @@
+//! Composite-rigid-body algorithm (Featherstone, Table 6.2): the joint-space inertia matrix
+//! `M(q)` of eq. (14) in the ν order, and its form in the paper's coordinates.
+
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+use super::{MassMatrix, arm_transforms};
+use crate::kinematics::rot_zyx;
+use crate::model::Model;
+use crate::spatial::{Force, Inertia, skew};
+
+/// `M(q)` for body rotation-independent inertia: it depends only on the joint angles (and the
+/// payload), because ν is expressed in the body frame.
+pub fn crba(model: &Model, payload_kg: f64, theta: [f64; 2]) -> MassMatrix {
+    let (x1, x2) = arm_transforms(model, theta);
+    let ic2 = model.link2_with_payload(payload_kg);
+    let ic1 = model.inertia_link1 + x2.inv_apply_inertia(&ic2);
+    let ic0 = model.inertia_base + x1.inv_apply_inertia(&ic1);
+
+    let mut m = MassMatrix::zeros();
+    // Base block in [v; ω] order: [[m·1, −[h]×], [[h]×, I_o]].
+    let hx = skew(&ic0.h);
+    for r in 0..3 {
+        m[(r, r)] = ic0.mass;
+        for c in 0..3 {
+            m[(r, 3 + c)] = -hx[(r, c)];
+            m[(3 + r, c)] = hx[(r, c)];
+            m[(3 + r, 3 + c)] = ic0.rot[(r, c)];
+        }
+    }
+    // Joint columns: F = Ic_j·S_j with S_j the unit rotation about z of {Jj}.
+    let unit_z_force = |ic: &Inertia| Force {
+        ang: ic.rot.column(2).into_owned(),
+        lin: -ic.h.cross(&Vector3::z()),
+    };
+    let f2 = unit_z_force(&ic2);
+    m[(7, 7)] = f2.ang.z;
+    let f2_in_1 = x2.inv_apply_force(&f2);
+    m[(6, 7)] = f2_in_1.ang.z;
+    m[(7, 6)] = f2_in_1.ang.z;
+    let f2_in_0 = x1.inv_apply_force(&f2_in_1);
+    let f1 = unit_z_force(&ic1);
+    m[(6, 6)] = f1.ang.z;
+    let f1_in_0 = x1.inv_apply_force(&f1);
+    for (col, f) in [(6, f1_in_0), (7, f2_in_0)] {
+        for r in 0..3 {
+            m[(r, col)] = f.lin[r];
+            m[(col, r)] = f.lin[r];
+            m[(3 + r, col)] = f.ang[r];
+            m[(col, 3 + r)] = f.ang[r];
+        }
+    }
+    m
+}
+
+/// Jacobian `J` with `ν = J(q)·q̇_paper`, `q_paper = [X, Y, Z, φ, θ, ψ, θ1, θ2]`:
+/// `v_b = Rᵀ·Ẋ` and `ω_b = E(φ, θ)·[φ̇, θ̇, ψ̇]` (Z-Y-X Euler rates).
+pub fn paper_velocity_jacobian(q: &[f64; 8]) -> MassMatrix {
+    let (phi, theta, psi) = (q[3], q[4], q[5]);
+    let r = rot_zyx(phi, theta, psi);
+    let (sp, cp) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
+    let mut j = SMatrix::<f64, 8, 8>::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r.transpose());
+    j.fixed_view_mut::<3, 3>(3, 3).copy_from(&e);
+    j[(6, 6)] = 1.0;
+    j[(7, 7)] = 1.0;
+    j
+}
+
+/// `M(q)` of eq. (14) in the paper's coordinates `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]`:
+/// `Jᵀ·M_ν·J` (kinetic energy is coordinate-independent).
+pub fn mass_matrix_paper(model: &Model, payload_kg: f64, q: &[f64; 8]) -> MassMatrix {
+    let j = paper_velocity_jacobian(q);
+    j.transpose() * crba(model, payload_kg, [q[6], q[7]]) * j
+}

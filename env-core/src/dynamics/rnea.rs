@@ -1,0 +1,77 @@
+//! Recursive Newton–Euler inverse dynamics (Featherstone, *Rigid Body Dynamics
+//! Algorithms*, Table 5.1) for the floating base with two revolute joints.
+//!
+//! `rnea(model, payload, R, θ, ν, ν̇) = M(q)·ν̇ + h(q, ν)`, with `h = C(q,ν)ν + G(q)` the bias
+//! of eq. (14). Gravity enters as the base acceleration `−a_g` (uniform field), so the
+//! returned base wrench includes the weight of every body.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{GenVec, arm_transforms};
+use crate::model::Model;
+use crate::spatial::{Force, Motion};
+
+/// Spatial velocities (each in its own body frame) of the vehicle, link 1 and link 2.
+#[inline]
+pub fn body_velocities(model: &Model, theta: [f64; 2], nu: &GenVec) -> [Motion; 3] {
+    let (x1, x2) = arm_transforms(model, theta);
+    let v0 = Motion::new(
+        Vector3::new(nu[3], nu[4], nu[5]),
+        Vector3::new(nu[0], nu[1], nu[2]),
+    );
+    let v1 = x1.apply_motion(&v0) + joint_motion(nu[6]);
+    let v2 = x2.apply_motion(&v1) + joint_motion(nu[7]);
+    [v0, v1, v2]
+}
+
+#[inline]
+fn joint_motion(rate: f64) -> Motion {
+    Motion::new(Vector3::new(0.0, 0.0, rate), Vector3::zeros())
+}
+
+/// Inverse dynamics `τ = M ν̇ + h` (generalised forces in the ν order).
+///
+/// `gravity` switches the gravity field on or off (off is used by conservation tests).
+#[allow(clippy::too_many_arguments)]
+pub fn rnea(
+    model: &Model,
+    payload_kg: f64,
+    rot_world_body: &Matrix3<f64>,
+    theta: [f64; 2],
+    nu: &GenVec,
+    nu_dot: &GenVec,
+    gravity: bool,
+) -> GenVec {
+    let (x1, x2) = arm_transforms(model, theta);
+    let g = if gravity { model.config.gravity } else { 0.0 };
+    // −a_g in body coordinates: gravity is (0, 0, −g) in {I}.
+    let a_g_body = rot_world_body.transpose() * Vector3::new(0.0, 0.0, g);
+
+    let v0 = Motion::new(
+        Vector3::new(nu[3], nu[4], nu[5]),
+        Vector3::new(nu[0], nu[1], nu[2]),
+    );
+    let a0 = Motion::new(
+        Vector3::new(nu_dot[3], nu_dot[4], nu_dot[5]),
+        Vector3::new(nu_dot[0], nu_dot[1], nu_dot[2]) + a_g_body,
+    );
+    let s1 = joint_motion(nu[6]);
+    let v1 = x1.apply_motion(&v0) + s1;
+    let a1 = x1.apply_motion(&a0) + joint_motion(nu_dot[6]) + v1.cross_motion(&s1);
+    let s2 = joint_motion(nu[7]);
+    let v2 = x2.apply_motion(&v1) + s2;
+    let a2 = x2.apply_motion(&a1) + joint_motion(nu_dot[7]) + v2.cross_motion(&s2);
+
+    let i0 = &model.inertia_base;
+    let i1 = &model.inertia_link1;
+    let i2 = model.link2_with_payload(payload_kg);
+    let body_force = |i: &crate::spatial::Inertia, v: &Motion, a: &Motion| -> Force {
+        i.mul_motion(a) + v.cross_force(&i.mul_motion(v))
+    };
+    let f2 = body_force(&i2, &v2, &a2);
+    let f1 = body_force(i1, &v1, &a1) + x2.inv_apply_force(&f2);
+    let f0 = body_force(i0, &v0, &a0) + x1.inv_apply_force(&f1);
+    GenVec::from([
+        f0.lin.x, f0.lin.y, f0.lin.z, f0.ang.x, f0.ang.y, f0.ang.z, f1.ang.z, f2.ang.z,
+    ])
+}

@@ -1,0 +1,412 @@
+//! Forward and inverse kinematics of the QMS, paper eqs. (1)–(13).
+//!
+//! Conventions (SPEC §1): `R_B^I = Rz(ψ)·Ry(θ)·Rx(φ)`; paper coordinates
+//! `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]`, controlled coordinates `ζ = [X, Y, Z, ψ, θ1, θ2]`.
+//! FK (eqs. 2–4): `T_2^I = transl(X,Y,Z) · R_B^I · A_0^B · A_1^0 · A_2^1`, with the DH
+//! transforms taken from the [`Model`] (the one place they are defined). At φ = θ = 0 this
+//! is exactly eq. (5) (tested against the closed form).
+//! IK (eqs. 6–13) assumes φ = θ = 0 and covers the three orientation cases:
+//! 1. `(r13, r23) ≠ 0`: `θ1 = atan2(±√(1−r33²), r33)`, `ψ = atan2(±r13, ∓r23)`,
+//!    `θ2 = atan2(±r32, ∓r31)`; the default branch has `sin θ1 > 0` (arm below the body);
+//! 2. `r33 = 1` (θ1 = 0): `θ2 + ψ = atan2(r11, r12)` (eq. 9);
+//! 3. `r33 = −1` (θ1 = π): `θ2 − ψ = atan2(r11, r12)` (eq. 10);
+//!
+//! in cases 2 and 3 ψ is the caller's preference (default 0). The position follows from
+//! eqs. (11)–(13). Malformed or unreachable targets are errors, never NaN.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::error::{Error, Result};
+use crate::model::Model;
+use crate::spatial::{rot_x, rot_y, rot_z};
+
+/// A rigid pose: rotation (columns = axes of the moving frame in {I}) and position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Rotation matrix.
+    pub rot: Matrix3<f64>,
+    /// Position (m).
+    pub pos: Vector3<f64>,
+}
+
+impl Pose {
+    /// Composition `self · other`.
+    #[inline]
+    pub fn compose(&self, other: &Pose) -> Pose {
+        Pose {
+            rot: self.rot * other.rot,
+            pos: self.pos + self.rot * other.pos,
+        }
+    }
+    /// Pose from a position and Z-Y-X Euler angles `[φ, θ, ψ]`.
+    pub fn from_euler(pos: Vector3<f64>, euler: [f64; 3]) -> Pose {
+        Pose {
+            rot: rot_zyx(euler[0], euler[1], euler[2]),
+            pos,
+        }
+    }
+    /// Homogeneous 4×4 matrix, row-major.
+    pub fn to_homogeneous(&self) -> [[f64; 4]; 4] {
+        let mut t = [[0.0; 4]; 4];
+        for (r, row) in t.iter_mut().enumerate().take(3) {
+            for (c, v) in row.iter_mut().enumerate().take(3) {
+                *v = self.rot[(r, c)];
+            }
+            row[3] = self.pos[r];
+        }
+        t[3][3] = 1.0;
+        t
+    }
+}
+
+/// An end-effector pose `η_e1 = [x_e, y_e, z_e]`, `η_e2 = [φ_e, θ_e, ψ_e]` (Z-Y-X).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EePose {
+    /// Position [x_e, y_e, z_e] (m).
+    pub pos: [f64; 3],
+    /// Orientation [φ_e, θ_e, ψ_e] (rad).
+    pub euler: [f64; 3],
+}
+
+impl EePose {
+    /// As a [`Pose`].
+    pub fn to_pose(&self) -> Pose {
+        Pose::from_euler(Vector3::from(self.pos), self.euler)
+    }
+    /// From a [`Pose`].
+    pub fn from_pose(p: &Pose) -> Self {
+        Self {
+            pos: [p.pos.x, p.pos.y, p.pos.z],
+            euler: euler_zyx(&p.rot),
+        }
+    }
+}
+
+/// `R = Rz(ψ)·Ry(θ)·Rx(φ)` (eq. 1 transposed: body → world).
+#[inline]
+pub fn rot_zyx(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
+    rot_z(psi) * rot_y(theta) * rot_x(phi)
+}
+
+/// Z-Y-X Euler angles `[φ, θ, ψ]` of a rotation; θ ∈ [−π/2, π/2].
+#[inline]
+pub fn euler_zyx(r: &Matrix3<f64>) -> [f64; 3] {
+    let theta = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    let phi = r[(2, 1)].atan2(r[(2, 2)]);
+    let psi = r[(1, 0)].atan2(r[(0, 0)]);
+    [phi, theta, psi]
+}
+
+/// Angle (rad) of the rotation taking `a` to `b`, in [0, π].
+#[inline]
+pub fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    let c = ((a.transpose() * b).trace() - 1.0) / 2.0;
+    c.clamp(-1.0, 1.0).acos()
+}
+
+/// Wraps an angle to (−π, π].
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+/// Poses of the arm frames {J1}, {J2} and the end-effector in the body frame {B}.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmFrames {
+    /// {J1} in {B} (joint 1 rotated by θ1).
+    pub j1: Pose,
+    /// {J2} in {B}.
+    pub j2: Pose,
+    /// End-effector (DH frame {2}) in {B}.
+    pub ee: Pose,
+}
+
+/// The arm's frames in {B} for joint angles θ1, θ2 (`A_0^B·A_1^0·A_2^1`).
+#[inline]
+pub fn arm_frames(model: &Model, theta1: f64, theta2: f64) -> ArmFrames {
+    let j1 = Pose {
+        rot: model.r_b_j1 * rot_z(theta1),
+        pos: model.p_b_j1,
+    };
+    let j2 = j1.compose(&Pose {
+        rot: model.r_j1_j2 * rot_z(theta2),
+        pos: model.p_j1_j2,
+    });
+    let ee = j2.compose(&Pose {
+        rot: Matrix3::identity(),
+        pos: Vector3::new(model.config.arm.l2, 0.0, 0.0),
+    });
+    ArmFrames { j1, j2, ee }
+}
+
+/// End-effector pose in {I} for a body pose (position, rotation) and joint angles.
+#[inline]
+pub fn fk_body(model: &Model, body: &Pose, theta1: f64, theta2: f64) -> Pose {
+    body.compose(&arm_frames(model, theta1, theta2).ee)
+}
+
+/// FK in the paper's coordinates `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]` (eq. 3).
+pub fn fk(model: &Model, q: &[f64; 8]) -> Pose {
+    let body = Pose {
+        rot: rot_zyx(q[3], q[4], q[5]),
+        pos: Vector3::new(q[0], q[1], q[2]),
+    };
+    fk_body(model, &body, q[6], q[7])
+}
+
+/// Options of the inverse kinematics.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct IkOptions {
+    /// Preferred yaw ψ in the degenerate cases 2 and 3 (default 0).
+    pub psi: Option<f64>,
+    /// Take the `sin θ1 < 0` branch of case 1 (arm above the body; outside the default range).
+    pub upper_branch: bool,
+}
+
+/// Which orientation case of the IK applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IkCase {
+    /// `(r13, r23) ≠ 0`.
+    General,
+    /// `r33 = 1`, θ1 = 0.
+    ThetaOneZero,
+    /// `r33 = −1`, θ1 = π.
+    ThetaOnePi,
+}
+
+/// Tolerance below which `(r13, r23)` counts as zero.
+const DEGENERATE_TOL: f64 = 1e-9;
+
+/// IK (eqs. 6–13) with φ = θ = 0: the ζ = `[X, Y, Z, ψ, θ1, θ2]` that puts the end-effector
+/// at `target`, and the case used. Joint ranges of the model are enforced.
+pub fn ik(model: &Model, target: &Pose, opts: IkOptions) -> Result<([f64; 6], IkCase)> {
+    let r = &target.rot;
+    if r.iter().chain(target.pos.iter()).any(|v| !v.is_finite()) {
+        return Err(Error::input("target", "contains a non-finite value"));
+    }
+    let ortho = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if ortho > 1e-6 || r.determinant() < 0.0 {
+        return Err(Error::input(
+            "target",
+            format!("rotation is not orthonormal with det +1 (|RᵀR − I|max = {ortho:.3e})"),
+        ));
+    }
+    if let Some(p) = opts.psi
+        && !p.is_finite()
+    {
+        return Err(Error::input("psi", "must be finite"));
+    }
+    let (r11, r12, r13) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r23, r31, r32, r33) = (r[(1, 2)], r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    let (psi, theta1, theta2, case) = if r13.hypot(r23) > DEGENERATE_TOL {
+        let sgn = if opts.upper_branch { -1.0 } else { 1.0 };
+        let s1 = sgn * (1.0 - r33 * r33).max(0.0).sqrt();
+        let theta1 = s1.atan2(r33); // eq. (6)
+        let psi = (sgn * r13).atan2(-sgn * r23); // eq. (7)
+        let theta2 = (sgn * r32).atan2(-sgn * r31); // eq. (8)
+        (psi, theta1, theta2, IkCase::General)
+    } else if r33 > 0.0 {
+        let psi = opts.psi.unwrap_or(0.0);
+        let sum = r11.atan2(r12); // eq. (9)
+        (psi, 0.0, wrap_angle(sum - psi), IkCase::ThetaOneZero)
+    } else {
+        let psi = opts.psi.unwrap_or(0.0);
+        let diff = r11.atan2(r12); // eq. (10)
+        (
+            psi,
+            std::f64::consts::PI,
+            wrap_angle(diff + psi),
+            IkCase::ThetaOnePi,
+        )
+    };
+    let j = &model.config.joints;
+    let tol = 1e-9;
+    if theta1 < j.theta1_range[0] - tol || theta1 > j.theta1_range[1] + tol {
+        return Err(Error::Unreachable(format!(
+            "θ1 = {theta1:.4} rad is outside the joint range {:?}",
+            j.theta1_range
+        )));
+    }
+    if theta2 < j.theta2_range[0] - tol || theta2 > j.theta2_range[1] + tol {
+        return Err(Error::Unreachable(format!(
+            "θ2 = {theta2:.4} rad is outside the joint range {:?}",
+            j.theta2_range
+        )));
+    }
+    // Eqs. (11)–(13): subtract the arm's offset at φ = θ = 0.
+    let offset = fk_body(
+        model,
+        &Pose {
+            rot: rot_z(psi),
+            pos: Vector3::zeros(),
+        },
+        theta1,
+        theta2,
+    )
+    .pos;
+    let p = target.pos - offset;
+    Ok(([p.x, p.y, p.z, psi, theta1, theta2], case))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+
+    /// Eq. (5) of the paper, written out term by term.
+    fn eq5(model: &Model, x: f64, y: f64, z: f64, psi: f64, t1: f64, t2: f64) -> Pose {
+        let a = &model.config.arm;
+        let (l0, l1, l2) = (a.l0, a.l1, a.l2);
+        let (s, c) = (f64::sin, f64::cos);
+        let rot = Matrix3::new(
+            c(psi) * s(t2) + c(t1) * c(t2) * s(psi),
+            c(psi) * c(t2) - c(t1) * s(psi) * s(t2),
+            s(psi) * s(t1),
+            s(psi) * s(t2) - c(psi) * c(t1) * c(t2),
+            c(t2) * s(psi) + c(psi) * c(t1) * s(t2),
+            -c(psi) * s(t1),
+            -c(t2) * s(t1),
+            s(t1) * s(t2),
+            c(t1),
+        );
+        let pos = Vector3::new(
+            x + l1 * c(t1) * s(psi) + l2 * c(psi) * s(t2) + l2 * c(t1) * c(t2) * s(psi),
+            y - l1 * c(psi) * c(t1) + l2 * s(psi) * s(t2) - l2 * c(psi) * c(t1) * c(t2),
+            z - l0 - l1 * s(t1) - l2 * c(t2) * s(t1),
+        );
+        Pose { rot, pos }
+    }
+
+    #[test]
+    fn arm_geometry_matches_spec() {
+        let m = Model::qms();
+        // θ1 = θ2 = 0: arm along −y_B; joint 1 axis = body x.
+        let f = arm_frames(&m, 0.0, 0.0);
+        assert_relative_eq!(f.ee.pos, Vector3::new(0.0, -0.25, -0.05), epsilon = 1e-15);
+        assert_relative_eq!(
+            f.j1.rot.column(2).into_owned(),
+            Vector3::x(),
+            epsilon = 1e-15
+        );
+        // θ1 = π/2: hangs straight down, joint 2 axis parallel to y_B.
+        let f = arm_frames(&m, std::f64::consts::FRAC_PI_2, 0.0);
+        assert_relative_eq!(f.ee.pos, Vector3::new(0.0, 0.0, -0.30), epsilon = 1e-15);
+        assert_relative_eq!(
+            f.j2.rot.column(2).into_owned().abs(),
+            Vector3::y(),
+            epsilon = 1e-15
+        );
+    }
+
+    #[test]
+    fn euler_round_trip() {
+        let r = rot_zyx(0.3, -0.7, 2.5);
+        let e = euler_zyx(&r);
+        assert_relative_eq!(e[0], 0.3, epsilon = 1e-14);
+        assert_relative_eq!(e[1], -0.7, epsilon = 1e-14);
+        assert_relative_eq!(e[2], 2.5, epsilon = 1e-14);
+    }
+
+    proptest! {
+        #[test]
+        fn fk_equals_closed_form_eq5(
+            x in -5.0..5.0f64, y in -5.0..5.0f64, z in -5.0..5.0f64,
+            psi in -3.2..3.2f64, t1 in -3.2..3.2f64, t2 in -3.2..3.2f64,
+        ) {
+            let m = Model::qms();
+            let p = fk(&m, &[x, y, z, 0.0, 0.0, psi, t1, t2]);
+            let e = eq5(&m, x, y, z, psi, t1, t2);
+            prop_assert!((p.rot - e.rot).abs().max() < 1e-14);
+            prop_assert!((p.pos - e.pos).abs().max() < 1e-13);
+        }
+
+        #[test]
+        fn ik_inverts_fk(
+            x in -5.0..5.0f64, y in -5.0..5.0f64, z in -5.0..5.0f64,
+            psi in -3.1..3.1f64, t1 in 0.01..3.13f64, t2 in -1.57..1.57f64,
+        ) {
+            let m = Model::qms();
+            let target = fk(&m, &[x, y, z, 0.0, 0.0, psi, t1, t2]);
+            let (zeta, case) = ik(&m, &target, IkOptions::default()).unwrap();
+            prop_assert_eq!(case, IkCase::General);
+            let expect = [x, y, z, psi, t1, t2];
+            for k in 0..6 {
+                prop_assert!((zeta[k] - expect[k]).abs() < 1e-9, "k={} {:?} vs {:?}", k, zeta, expect);
+            }
+            // And FK of the solution reproduces the target.
+            let back = fk(&m, &[zeta[0], zeta[1], zeta[2], 0.0, 0.0, zeta[3], zeta[4], zeta[5]]);
+            prop_assert!((back.rot - target.rot).abs().max() < 1e-12);
+            prop_assert!((back.pos - target.pos).abs().max() < 1e-12);
+        }
+
+        #[test]
+        fn ik_cases_2_and_3_reproduce_the_pose(
+            psi in -3.1..3.1f64, t2 in -1.5..1.5f64, pref in -1.0..1.0f64, pi_case in any::<bool>(),
+        ) {
+            let m = Model::qms();
+            let t1 = if pi_case { std::f64::consts::PI } else { 0.0 };
+            let target = fk(&m, &[0.4, -0.2, 1.5, 0.0, 0.0, psi, t1, t2]);
+            // The caller's ψ; θ2 follows from eq. (9) or (10) (may leave the joint range).
+            match ik(&m, &target, IkOptions { psi: Some(pref), upper_branch: false }) {
+                Ok((zeta, case)) => {
+                    prop_assert_eq!(case, if pi_case { IkCase::ThetaOnePi } else { IkCase::ThetaOneZero });
+                    prop_assert!((zeta[3] - pref).abs() < 1e-15);
+                    let back = fk(&m, &[zeta[0], zeta[1], zeta[2], 0.0, 0.0, zeta[3], zeta[4], zeta[5]]);
+                    prop_assert!((back.rot - target.rot).abs().max() < 1e-12);
+                    prop_assert!((back.pos - target.pos).abs().max() < 1e-12);
+                }
+                Err(Error::Unreachable(_)) => {}
+                Err(e) => prop_assert!(false, "unexpected {e}"),
+            }
+        }
+    }
+
+    #[test]
+    fn ik_case_2_default_psi_is_zero() {
+        let m = Model::qms();
+        let target = fk(&m, &[1.0, 2.0, 3.0, 0.0, 0.0, 0.4, 0.0, 0.3]);
+        let (zeta, case) = ik(&m, &target, IkOptions::default()).unwrap();
+        assert_eq!(case, IkCase::ThetaOneZero);
+        assert_eq!(zeta[3], 0.0);
+        assert_relative_eq!(zeta[5], 0.7, epsilon = 1e-12);
+        let target = fk(
+            &m,
+            &[1.0, 2.0, 3.0, 0.0, 0.0, 0.4, std::f64::consts::PI, 0.3],
+        );
+        let (zeta, case) = ik(&m, &target, IkOptions::default()).unwrap();
+        assert_eq!(case, IkCase::ThetaOnePi);
+        assert_relative_eq!(zeta[5], -0.1, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn ik_rejects_bad_targets() {
+        let m = Model::qms();
+        let mut t = fk(&m, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.2]);
+        t.rot[(0, 0)] += 0.1;
+        assert!(matches!(
+            ik(&m, &t, IkOptions::default()),
+            Err(Error::InvalidInput { .. })
+        ));
+        t.rot[(0, 0)] = f64::NAN;
+        assert!(matches!(
+            ik(&m, &t, IkOptions::default()),
+            Err(Error::InvalidInput { .. })
+        ));
+        // A mirror image (det −1) is not a rotation.
+        let mut t = fk(&m, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.2]);
+        t.rot = -t.rot;
+        assert!(ik(&m, &t, IkOptions::default()).is_err());
+        // θ2 beyond its range is unreachable.
+        let t = fk(&m, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 2.5]);
+        assert!(matches!(
+            ik(&m, &t, IkOptions::default()),
+            Err(Error::Unreachable(_))
+        ));
+    }
+}

@@ -1,0 +1,261 @@
+//! The simulator: RK4 at the physics rate on the exact dynamics, with payload pick/release,
+//! optional first-order motor lag and divergence detection (SPEC §3).
+//!
+//! Inputs are held constant over a physics step (zero-order hold) and clamped to the actuator
+//! limits. With motor lag on, each rotor's thrust follows its command as
+//! `F(t) = F_cmd + (F(t0) − F_cmd)·e^{−(t−t0)/T_m}`, evaluated exactly at every RK4 stage.
+//! Attaching or releasing the payload changes the mass distribution of link 2 at once and
+//! leaves the state (positions and velocities) unchanged. A step whose result is not finite,
+//! or leaves the [`DivergenceLimits`], fails with [`Error::Diverged`] and leaves the state at
+//! its last good value.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::dynamics::{Inputs, State, Wrench, rk4_step};
+use crate::error::{Error, Result};
+use crate::kinematics::{Pose, fk_body};
+use crate::model::Model;
+
+/// Bounds beyond which a state counts as diverged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DivergenceLimits {
+    /// |v_world| (m/s).
+    pub max_speed: f64,
+    /// |ω_b| (rad/s).
+    pub max_angular_rate: f64,
+    /// |θ̇_i| (rad/s).
+    pub max_joint_rate: f64,
+    /// |p_world| (m).
+    pub max_distance: f64,
+}
+
+impl Default for DivergenceLimits {
+    fn default() -> Self {
+        Self {
+            max_speed: 100.0,
+            max_angular_rate: 200.0,
+            max_joint_rate: 500.0,
+            max_distance: 1.0e4,
+        }
+    }
+}
+
+/// Simulator settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Physics step (s); default 1 ms (1 kHz).
+    pub dt: f64,
+    /// Gravity on (off only for conservation tests).
+    pub gravity: bool,
+    /// Divergence bounds.
+    pub limits: DivergenceLimits,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            dt: 1.0e-3,
+            gravity: true,
+            limits: DivergenceLimits::default(),
+        }
+    }
+}
+
+impl SimConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.05) {
+            return Err(Error::config(
+                "sim.dt",
+                format!("must be in (0, 0.05] s, got {}", self.dt),
+            ));
+        }
+        let l = &self.limits;
+        for (name, v) in [
+            ("sim.limits.max_speed", l.max_speed),
+            ("sim.limits.max_angular_rate", l.max_angular_rate),
+            ("sim.limits.max_joint_rate", l.max_joint_rate),
+            ("sim.limits.max_distance", l.max_distance),
+        ] {
+            if !(v > 0.0) {
+                return Err(Error::config(name, format!("must be > 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One simulated QMS.
+#[derive(Debug, Clone)]
+pub struct Sim {
+    model: Arc<Model>,
+    config: SimConfig,
+    state: State,
+    payload_kg: f64,
+    thrust: [f64; 4],
+    time: f64,
+}
+
+impl Sim {
+    /// A simulator at `state` (no payload; rotor thrust starts at the hover share).
+    pub fn new(model: Arc<Model>, config: SimConfig, state: State) -> Result<Self> {
+        config.validate()?;
+        if !state.is_finite() {
+            return Err(Error::input("state", "contains a non-finite value"));
+        }
+        let hover = model.total_mass(0.0) * model.config.gravity / 4.0;
+        Ok(Self {
+            model,
+            config,
+            state,
+            payload_kg: 0.0,
+            thrust: [hover; 4],
+            time: 0.0,
+        })
+    }
+
+    /// The plant.
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
+    }
+    /// Settings.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+    /// Current state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Held payload (kg); 0 when nothing is held.
+    pub fn payload(&self) -> f64 {
+        self.payload_kg
+    }
+    /// Actual rotor thrusts (differ from the commands while the motor lag settles).
+    pub fn rotor_thrust(&self) -> [f64; 4] {
+        self.thrust
+    }
+
+    /// Replaces the state (and optionally the time); velocities and pose unchanged otherwise.
+    pub fn reset(&mut self, state: State, time: f64) -> Result<()> {
+        if !state.is_finite() || !time.is_finite() {
+            return Err(Error::input("state", "contains a non-finite value"));
+        }
+        self.state = state;
+        self.time = time;
+        self.thrust = [self.model.total_mass(self.payload_kg) * self.model.config.gravity / 4.0; 4];
+        Ok(())
+    }
+
+    /// Grasps (`kg > 0`) or releases (`kg = 0`) the payload; the state is unchanged.
+    pub fn set_payload(&mut self, kg: f64) -> Result<()> {
+        if !(kg.is_finite() && kg >= 0.0) {
+            return Err(Error::input(
+                "payload_kg",
+                format!("must be finite and >= 0, got {kg}"),
+            ));
+        }
+        self.payload_kg = kg;
+        Ok(())
+    }
+
+    /// End-effector pose in {I}.
+    pub fn ee_pose(&self) -> Pose {
+        let t = self.state.theta();
+        fk_body(&self.model, &self.state.body_pose(), t[0], t[1])
+    }
+
+    /// The inputs the plant applies at the start of the next step for command `cmd`.
+    pub fn applied_inputs(&self, cmd: &Inputs) -> Inputs {
+        let sat = cmd.saturated(&self.model);
+        if self.model.config.rotors.motor_lag {
+            Inputs {
+                rotor: self.thrust,
+                joint: sat.joint,
+            }
+        } else {
+            sat
+        }
+    }
+
+    /// Advances one physics step under command `cmd` and external wrench `ext`.
+    pub fn step(&mut self, cmd: &Inputs, ext: &Wrench) -> Result<()> {
+        if cmd
+            .rotor
+            .iter()
+            .chain(cmd.joint.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(Error::input("inputs", "contains a non-finite value"));
+        }
+        let sat = cmd.saturated(&self.model);
+        let dt = self.config.dt;
+        let lag = self.model.config.rotors.motor_lag;
+        let tm = self.model.config.rotors.motor_time_constant;
+        let f0 = self.thrust;
+        let inputs_at = |s: f64| {
+            if lag {
+                let k = (-s / tm).exp();
+                let mut u = sat;
+                for i in 0..4 {
+                    u.rotor[i] = sat.rotor[i] + (f0[i] - sat.rotor[i]) * k;
+                }
+                u
+            } else {
+                sat
+            }
+        };
+        let next = rk4_step(
+            &self.model,
+            self.payload_kg,
+            &self.state,
+            inputs_at,
+            ext,
+            dt,
+            self.config.gravity,
+        )
+        .ok_or_else(|| Error::Diverged(format!("non-finite state at t = {:.3} s", self.time)))?;
+        self.check_limits(&next)?;
+        self.thrust = inputs_at(dt).rotor;
+        self.state = next;
+        self.time += dt;
+        Ok(())
+    }
+
+    fn check_limits(&self, x: &State) -> Result<()> {
+        let l = &self.config.limits;
+        let t = self.time;
+        if x.vel_world().norm() > l.max_speed {
+            return Err(Error::Diverged(format!(
+                "speed above {} m/s at t = {t:.3} s",
+                l.max_speed
+            )));
+        }
+        if x.omega_body().norm() > l.max_angular_rate {
+            return Err(Error::Diverged(format!(
+                "angular rate above {} rad/s at t = {t:.3} s",
+                l.max_angular_rate
+            )));
+        }
+        if x.theta_dot().iter().any(|r| r.abs() > l.max_joint_rate) {
+            return Err(Error::Diverged(format!(
+                "joint rate above {} rad/s at t = {t:.3} s",
+                l.max_joint_rate
+            )));
+        }
+        if x.pos_world().norm() > l.max_distance {
+            return Err(Error::Diverged(format!(
+                "position beyond {} m at t = {t:.3} s",
+                l.max_distance
+            )));
+        }
+        Ok(())
+    }
+}
