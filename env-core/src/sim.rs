@@ -81,7 +81,7 @@ impl SimConfig {
             ("sim.limits.max_joint_rate", l.max_joint_rate),
             ("sim.limits.max_distance", l.max_distance),
         ] {
-            if !(v > 0.0) {
+            if v.is_nan() || v <= 0.0 {
                 return Err(Error::config(name, format!("must be > 0, got {v}")));
             }
         }
@@ -204,8 +204,8 @@ impl Sim {
             if lag {
                 let k = (-s / tm).exp();
                 let mut u = sat;
-                for i in 0..4 {
-                    u.rotor[i] = sat.rotor[i] + (f0[i] - sat.rotor[i]) * k;
+                for (f, start) in u.rotor.iter_mut().zip(f0) {
+                    *f += (start - *f) * k;
                 }
                 u
             } else {

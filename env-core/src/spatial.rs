@@ -202,15 +202,25 @@ impl Transform {
         }
     }
     /// Inertia from child to parent coordinates (`Xᵀ I X`).
+    ///
+    /// With `h' = Eᵀh` and the identity `[a]×[b]× = b aᵀ − (a·b)·1`:
+    /// `I_P = Eᵀ I E + m(|r|²·1 − r rᵀ) + 2(r·h')·1 − r h'ᵀ − h' rᵀ`.
+    #[inline]
     pub fn inv_apply_inertia(&self, i: &Inertia) -> Inertia {
         let et = self.rot.transpose();
         let h = et * i.h;
-        let rx = skew(&self.pos);
-        let hx = skew(&h);
+        let r = &self.pos;
+        let m = i.mass;
+        let diag = m * r.norm_squared() + 2.0 * r.dot(&h);
+        let mut rot =
+            et * i.rot * self.rot - m * r * r.transpose() - r * h.transpose() - h * r.transpose();
+        rot[(0, 0)] += diag;
+        rot[(1, 1)] += diag;
+        rot[(2, 2)] += diag;
         Inertia {
-            mass: i.mass,
-            h: h + i.mass * self.pos,
-            rot: et * i.rot * self.rot - i.mass * rx * rx - rx * hx - hx * rx,
+            mass: m,
+            h: h + m * r,
+            rot,
         }
     }
 }

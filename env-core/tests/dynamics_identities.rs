@@ -1,6 +1,8 @@
 //! Physics identities of the floating-base dynamics (STYLE.md): energy, symmetry,
 //! inverse-of-forward, conservation laws and hover equilibrium, on random states.
 
+#![allow(clippy::unwrap_used)]
+
 use std::f64::consts::FRAC_PI_2;
 use std::sync::Arc;
 
@@ -28,7 +30,7 @@ prop_compose! {
         p in prop::array::uniform3(-3.0..3.0f64),
         axis in prop::array::uniform3(-1.0..1.0f64),
         angle in -3.1..3.1f64,
-        t1 in 0.0..3.14f64, t2 in -1.57..1.57f64,
+        t1 in 0.0..std::f64::consts::PI, t2 in -1.5..1.5f64,
         v in prop::array::uniform3(-2.0..2.0f64),
         w in prop::array::uniform3(-3.0..3.0f64),
         td in prop::array::uniform2(-4.0..4.0f64),

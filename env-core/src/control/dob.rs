@@ -100,16 +100,16 @@ impl DobGains {
     /// The `tuned` preset (see the README for the eq. (33) reasoning).
     pub fn tuned() -> Self {
         Self {
-            mn_zeta: [1.3, 1.3, 1.3, 0.03, 0.01, 0.003],
-            kp_zeta: [4.0, 4.0, 6.0, 6.0, 40.0, 40.0],
-            kd_zeta: [4.0, 4.0, 5.0, 5.0, 12.0, 12.0],
-            g_zeta: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0],
-            gv_zeta: [20.0, 20.0, 20.0, 40.0, 40.0, 40.0],
+            mn_zeta: [1.3, 1.3, 1.3, 0.03, 0.005, 0.002],
+            kp_zeta: [2.0, 2.0, 16.0, 2.0, 200.0, 250.0],
+            kd_zeta: [2.5, 2.5, 8.0, 3.0, 28.0, 32.0],
+            g_zeta: [3.0, 3.0, 5.0, 2.0, 12.0, 10.0],
+            gv_zeta: [20.0, 20.0, 12.0, 6.0, 50.0, 50.0],
             mn_sigma: [0.02, 0.02],
             kp_sigma: [150.0, 150.0],
             kd_sigma: [25.0, 25.0],
             g_sigma: [10.0, 10.0],
-            gv_sigma: [60.0, 60.0],
+            gv_sigma: [40.0, 40.0],
             max_tilt: 0.6,
         }
     }
@@ -120,6 +120,15 @@ impl DobGains {
             GainPreset::Paper => Self::paper(),
             GainPreset::Tuned => Self::tuned(),
         }
+    }
+
+    /// Loads gains from a TOML file and validates them.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let s =
+            std::fs::read_to_string(path).map_err(|e| Error::io(path.display().to_string(), e))?;
+        let g: Self = toml::from_str(&s).map_err(|e| Error::Parse(e.to_string()))?;
+        g.validate()?;
+        Ok(g)
     }
 
     /// Checks that every gain is finite and positive.
@@ -347,8 +356,8 @@ impl DobController {
         dt: f64,
     ) -> DobOutput {
         let zeta = self.measured_zeta(q_meas);
-        for k in 0..6 {
-            self.zeta[k].estimate_velocity(zeta[k], dt);
+        for (ch, z) in self.zeta.iter_mut().zip(zeta) {
+            ch.estimate_velocity(z, dt);
         }
         self.inner_loops(model, q_meas, qdd_des_zeta, dt)
     }
@@ -361,8 +370,8 @@ impl DobController {
         dt: f64,
     ) -> DobOutput {
         let mut tau_zeta = [0.0; 6];
-        for k in 0..6 {
-            tau_zeta[k] = self.zeta[k].inner(qdd_des[k], dt).0;
+        for ((tau, ch), qdd) in tau_zeta.iter_mut().zip(self.zeta.iter_mut()).zip(qdd_des) {
+            *tau = ch.inner(*qdd, dt).0;
         }
         // Eq. (17): σ_ref = (1/F_Z) [[cψ, sψ], [sψ, −cψ]] [F_X, F_Y].
         let psi = q_meas[5];
@@ -399,11 +408,7 @@ impl DobController {
         let thrust = tau_zeta[2] / (cp * ct).max(0.2);
         let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
         let tau_euler = Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]);
-        let n_b = e
-            .transpose()
-            .lu()
-            .solve(&tau_euler)
-            .unwrap_or_else(|| tau_euler);
+        let n_b = e.transpose().lu().solve(&tau_euler).unwrap_or(tau_euler);
         let mixed = mix(model, thrust, &n_b);
         let lim = model.config.joints.torque_limit;
         let joint = [tau_zeta[4], tau_zeta[5]].map(|t| {

@@ -3,8 +3,10 @@
 
 pub mod dob;
 pub mod mixer;
+pub mod stability;
 pub mod trajectory;
 
 pub use dob::{DobChannel, DobController, DobGains, DobOutput, GainPreset};
 pub use mixer::{MixerOutput, mix};
+pub use stability::{ChannelCheck, eq33_check, eq33_table};
 pub use trajectory::{Quintic, ZetaTrajectory};

@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-use super::{MassMatrix, arm_transforms};
+use super::{ArmTransforms, MassMatrix, arm_transforms};
 use crate::kinematics::rot_zyx;
 use crate::model::Model;
 use crate::spatial::{Force, Inertia, skew};
@@ -11,7 +11,13 @@ use crate::spatial::{Force, Inertia, skew};
 /// `M(q)` for body rotation-independent inertia: it depends only on the joint angles (and the
 /// payload), because ν is expressed in the body frame.
 pub fn crba(model: &Model, payload_kg: f64, theta: [f64; 2]) -> MassMatrix {
-    let (x1, x2) = arm_transforms(model, theta);
+    crba_with(model, payload_kg, &arm_transforms(model, theta))
+}
+
+/// [`crba`] with the arm transforms already computed.
+#[inline]
+pub fn crba_with(model: &Model, payload_kg: f64, arm: &ArmTransforms) -> MassMatrix {
+    let ArmTransforms { x1, x2 } = arm;
     let ic2 = model.link2_with_payload(payload_kg);
     let ic1 = model.inertia_link1 + x2.inv_apply_inertia(&ic2);
     let ic0 = model.inertia_base + x1.inv_apply_inertia(&ic1);

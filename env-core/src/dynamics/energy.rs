@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 
-use super::{GenVec, State, arm_transforms, rnea::body_velocities};
+use super::{ArmTransforms, GenVec, State, arm_transforms, rnea::body_velocities};
 use crate::model::Model;
 use crate::spatial::Inertia;
 
@@ -29,7 +29,7 @@ pub fn kinetic_energy_bodies(model: &Model, payload_kg: f64, theta: [f64; 2], nu
 fn body_poses(model: &Model, x: &State) -> [(nalgebra::Matrix3<f64>, Vector3<f64>); 3] {
     let r0 = x.rot_world_body();
     let p0 = x.pos_world();
-    let (x1, x2) = arm_transforms(model, x.theta());
+    let ArmTransforms { x1, x2 } = arm_transforms(model, x.theta());
     let r1 = r0 * x1.rot.transpose();
     let p1 = p0 + r0 * x1.pos;
     let r2 = r1 * x2.rot.transpose();

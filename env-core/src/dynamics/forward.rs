@@ -9,7 +9,10 @@
 
 use nalgebra::{Matrix3, SVector, Vector3};
 
-use super::{GenVec, Inputs, NX, State, Wrench, crba, generalized_force, rnea};
+use super::{
+    GenVec, Inputs, NX, State, Wrench, arm_transforms, crba_with, generalized_force,
+    linalg::solve_mass_matrix, rnea_with,
+};
 use crate::model::Model;
 
 /// The state derivative together with the generalised acceleration it came from.
@@ -32,17 +35,18 @@ pub fn forward_dynamics(
     tau: &GenVec,
     gravity: bool,
 ) -> Option<GenVec> {
-    let m = crba(model, payload_kg, theta);
-    let h = rnea(
+    let arm = arm_transforms(model, theta);
+    let m = crba_with(model, payload_kg, &arm);
+    let h = rnea_with(
         model,
         payload_kg,
+        &arm,
         rot_world_body,
-        theta,
         nu,
         &GenVec::zeros(),
         gravity,
     );
-    m.cholesky().map(|c| c.solve(&(tau - h)))
+    solve_mass_matrix(&m, &(tau - h))
 }
 
 /// Derivative of the packed state under (already saturated) `inputs` and `ext`.

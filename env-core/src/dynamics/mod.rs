@@ -18,6 +18,7 @@
 pub mod crba;
 pub mod energy;
 pub mod forward;
+pub mod linalg;
 pub mod rnea;
 
 use nalgebra::{Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
@@ -26,10 +27,10 @@ use crate::kinematics::{Pose, euler_zyx};
 use crate::model::Model;
 use crate::spatial::{Force, Transform, rot_z};
 
-pub use crba::{crba, mass_matrix_paper};
+pub use crba::{crba, crba_with, mass_matrix_paper};
 pub use energy::{kinetic_energy_bodies, mechanical_energy, momentum_world};
 pub use forward::{Derivative, forward_dynamics, rk4_step, state_derivative};
-pub use rnea::rnea;
+pub use rnea::{rnea, rnea_with};
 
 /// Number of generalised velocities.
 pub const NV: usize = 8;
@@ -264,11 +265,21 @@ pub fn generalized_force(
     GenVec::from([f.x, f.y, f.z, n.x, n.y, n.z, t1, t2])
 }
 
+/// Transforms {B}→{J1} and {J1}→{J2} at given joint angles; computed once per dynamics
+/// evaluation and shared by the algorithms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmTransforms {
+    /// {B} → {J1}.
+    pub x1: Transform,
+    /// {J1} → {J2}.
+    pub x2: Transform,
+}
+
 /// Transforms {B}→{J1} and {J1}→{J2} at joint angles θ.
 #[inline]
-pub fn arm_transforms(model: &Model, theta: [f64; 2]) -> (Transform, Transform) {
-    (
-        Transform::from_pose(model.r_b_j1 * rot_z(theta[0]), model.p_b_j1),
-        Transform::from_pose(model.r_j1_j2 * rot_z(theta[1]), model.p_j1_j2),
-    )
+pub fn arm_transforms(model: &Model, theta: [f64; 2]) -> ArmTransforms {
+    ArmTransforms {
+        x1: Transform::from_pose(model.r_b_j1 * rot_z(theta[0]), model.p_b_j1),
+        x2: Transform::from_pose(model.r_j1_j2 * rot_z(theta[1]), model.p_j1_j2),
+    }
 }

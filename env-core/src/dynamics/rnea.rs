@@ -7,14 +7,14 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{GenVec, arm_transforms};
+use super::{ArmTransforms, GenVec, arm_transforms};
 use crate::model::Model;
 use crate::spatial::{Force, Motion};
 
 /// Spatial velocities (each in its own body frame) of the vehicle, link 1 and link 2.
 #[inline]
 pub fn body_velocities(model: &Model, theta: [f64; 2], nu: &GenVec) -> [Motion; 3] {
-    let (x1, x2) = arm_transforms(model, theta);
+    let ArmTransforms { x1, x2 } = arm_transforms(model, theta);
     let v0 = Motion::new(
         Vector3::new(nu[3], nu[4], nu[5]),
         Vector3::new(nu[0], nu[1], nu[2]),
@@ -42,7 +42,29 @@ pub fn rnea(
     nu_dot: &GenVec,
     gravity: bool,
 ) -> GenVec {
-    let (x1, x2) = arm_transforms(model, theta);
+    rnea_with(
+        model,
+        payload_kg,
+        &arm_transforms(model, theta),
+        rot_world_body,
+        nu,
+        nu_dot,
+        gravity,
+    )
+}
+
+/// [`rnea`] with the arm transforms already computed.
+#[inline]
+pub fn rnea_with(
+    model: &Model,
+    payload_kg: f64,
+    arm: &ArmTransforms,
+    rot_world_body: &Matrix3<f64>,
+    nu: &GenVec,
+    nu_dot: &GenVec,
+    gravity: bool,
+) -> GenVec {
+    let ArmTransforms { x1, x2 } = arm;
     let g = if gravity { model.config.gravity } else { 0.0 };
     // −a_g in body coordinates: gravity is (0, 0, −g) in {I}.
     let a_g_body = rot_world_body.transpose() * Vector3::new(0.0, 0.0, g);

@@ -1,0 +1,190 @@
+//! Solving `M ν̇ = r` for the 8×8 floating-base mass matrix.
+//!
+//! [`solve_mass_matrix`] exploits the structure `M = [[A, B], [Bᵀ, D]]`, where `A` (6×6) is
+//! the composite spatial inertia of the whole system about the body origin,
+//! `[[m·1, −[h]×], [[h]×, I_o]]`. Its inverse is analytic through the centre of mass
+//! `c = h/m`: `A⁻¹ [y_f; y_n] = [y_f/m + c × ω; ω]` with `I_c ω = y_n − c × y_f` and
+//! `I_c = I_o + m [c]×[c]×` the inertia about the CoM. The joints then need the 2×2 Schur
+//! complement `S = D − Bᵀ A⁻¹ B`. Two divisions in all, against eight square roots and
+//! eight divisions in a chain for a Cholesky factorisation ([`cholesky_solve`], kept as the
+//! reference the tests compare with).
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{GenVec, MassMatrix, NV};
+
+/// `A⁻¹ y` for the base block, given `1/m`, `c` and `I_c⁻¹`.
+#[inline]
+fn base_inverse_apply(
+    inv_m: f64,
+    c: &Vector3<f64>,
+    ic_inv: &Matrix3<f64>,
+    y_f: &Vector3<f64>,
+    y_n: &Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let w = ic_inv * (y_n - c.cross(y_f));
+    (y_f * inv_m + c.cross(&w), w)
+}
+
+/// Solves `M x = b` for the floating-base mass matrix (see module docs). Returns `None` if
+/// `M` is not positive definite.
+#[inline]
+pub fn solve_mass_matrix(m: &MassMatrix, b: &GenVec) -> Option<GenVec> {
+    let mass = m[(0, 0)];
+    if !(mass > 0.0 && mass.is_finite()) {
+        return None;
+    }
+    let inv_m = 1.0 / mass;
+    // [h]× sits in rows 3..6, columns 0..3.
+    let h = Vector3::new(m[(5, 1)], m[(3, 2)], m[(4, 0)]);
+    let c = h * inv_m;
+    let i_o = m.fixed_view::<3, 3>(3, 3).into_owned();
+    let cx = crate::spatial::skew(&c);
+    let i_c = i_o + mass * cx * cx;
+    // Symmetric 3×3 inverse by cofactors; I_c is SPD iff its leading minors are positive.
+    let (a, bb, cc) = (i_c[(0, 0)], i_c[(0, 1)], i_c[(0, 2)]);
+    let (d, e, f) = (i_c[(1, 1)], i_c[(1, 2)], i_c[(2, 2)]);
+    let c00 = d * f - e * e;
+    let c01 = cc * e - bb * f;
+    let c02 = bb * e - cc * d;
+    let det = a * c00 + bb * c01 + cc * c02;
+    if !(a > 0.0 && a * d - bb * bb > 0.0 && det > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let c11 = a * f - cc * cc;
+    let c12 = bb * cc - a * e;
+    let c22 = a * d - bb * bb;
+    let ic_inv = Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * inv_det;
+
+    let split = |v: &GenVec| {
+        (
+            Vector3::new(v[0], v[1], v[2]),
+            Vector3::new(v[3], v[4], v[5]),
+        )
+    };
+    let col = |j: usize| {
+        (
+            Vector3::new(m[(0, j)], m[(1, j)], m[(2, j)]),
+            Vector3::new(m[(3, j)], m[(4, j)], m[(5, j)]),
+        )
+    };
+    let (bf, bn) = split(b);
+    let (b6f, b6n) = col(6);
+    let (b7f, b7n) = col(7);
+    let (yf, yn) = base_inverse_apply(inv_m, &c, &ic_inv, &bf, &bn);
+    let (u6f, u6n) = base_inverse_apply(inv_m, &c, &ic_inv, &b6f, &b6n);
+    let (u7f, u7n) = base_inverse_apply(inv_m, &c, &ic_inv, &b7f, &b7n);
+    // Schur complement S = D − Bᵀ A⁻¹ B and right-hand side r = b_j − Bᵀ A⁻¹ b_b.
+    let s00 = m[(6, 6)] - b6f.dot(&u6f) - b6n.dot(&u6n);
+    let s01 = m[(6, 7)] - b6f.dot(&u7f) - b6n.dot(&u7n);
+    let s11 = m[(7, 7)] - b7f.dot(&u7f) - b7n.dot(&u7n);
+    let r0 = b[6] - b6f.dot(&yf) - b6n.dot(&yn);
+    let r1 = b[7] - b7f.dot(&yf) - b7n.dot(&yn);
+    let sdet = s00 * s11 - s01 * s01;
+    if !(s00 > 0.0 && sdet > 0.0 && sdet.is_finite()) {
+        return None;
+    }
+    let inv_sdet = 1.0 / sdet;
+    let x6 = (s11 * r0 - s01 * r1) * inv_sdet;
+    let x7 = (s00 * r1 - s01 * r0) * inv_sdet;
+    // x_b = A⁻¹ (b_b − B x_j) = A⁻¹ b_b − (A⁻¹B) x_j.
+    let xf = yf - u6f * x6 - u7f * x7;
+    let xn = yn - u6n * x6 - u7n * x7;
+    Some(GenVec::from([xf.x, xf.y, xf.z, xn.x, xn.y, xn.z, x6, x7]))
+}
+
+/// Solves `M x = b` for symmetric positive-definite `M` (only its lower triangle is read).
+/// Returns `None` if `M` is not numerically positive definite.
+#[allow(clippy::needless_range_loop)] // index form mirrors the textbook algorithm
+#[inline]
+pub fn cholesky_solve(m: &MassMatrix, b: &GenVec) -> Option<GenVec> {
+    // L (lower, row-major) with M = L Lᵀ.
+    let mut l = [[0.0f64; NV]; NV];
+    let mut inv_diag = [0.0f64; NV];
+    for j in 0..NV {
+        let mut d = m[(j, j)];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let ljj = d.sqrt();
+        l[j][j] = ljj;
+        inv_diag[j] = 1.0 / ljj;
+        for i in (j + 1)..NV {
+            let mut s = m[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s * inv_diag[j];
+        }
+    }
+    // Forward: L y = b.
+    let mut y = [0.0f64; NV];
+    for i in 0..NV {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * y[k];
+        }
+        y[i] = s * inv_diag[i];
+    }
+    // Backward: Lᵀ x = y.
+    let mut x = [0.0f64; NV];
+    for i in (0..NV).rev() {
+        let mut s = y[i];
+        for k in (i + 1)..NV {
+            s -= l[k][i] * x[k];
+        }
+        x[i] = s * inv_diag[i];
+    }
+    Some(GenVec::from(x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::crba;
+    use crate::model::Model;
+
+    #[test]
+    fn structured_solve_matches_cholesky_on_the_mass_matrix() {
+        let model = Model::qms();
+        for (k, (t1, t2, p)) in [(0.3, -1.2, 0.0), (1.57, 0.0, 0.15), (2.9, 1.4, 0.3)]
+            .into_iter()
+            .enumerate()
+        {
+            let m = crba(&model, p, [t1, t2]);
+            let b = GenVec::from_fn(|i, _| (i as f64 + k as f64).sin());
+            let x = solve_mass_matrix(&m, &b).unwrap();
+            let y = cholesky_solve(&m, &b).unwrap();
+            assert!(
+                (x - y).abs().max() < 1e-12 * y.abs().max().max(1.0),
+                "{x} {y}"
+            );
+            assert!((m * x - b).abs().max() < 1e-12);
+        }
+        let mut bad = crba(&model, 0.0, [0.3, 0.2]);
+        bad[(0, 0)] = f64::NAN;
+        assert!(solve_mass_matrix(&bad, &GenVec::zeros()).is_none());
+    }
+
+    #[test]
+    fn matches_nalgebra_and_rejects_indefinite() {
+        let a = MassMatrix::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 5) as f64 * 0.1 + if i == j { 1.0 } else { 0.0 }
+        });
+        let m = a * a.transpose();
+        let b = GenVec::from_fn(|i, _| i as f64 - 3.5);
+        let x = cholesky_solve(&m, &b).unwrap();
+        let y = m.cholesky().unwrap().solve(&b);
+        assert!((x - y).abs().max() < 1e-12);
+        assert!((m * x - b).abs().max() < 1e-12);
+        let mut bad = m;
+        bad[(3, 3)] = -1.0;
+        assert!(cholesky_solve(&bad, &b).is_none());
+        bad[(3, 3)] = f64::NAN;
+        assert!(cholesky_solve(&bad, &b).is_none());
+    }
+}
