@@ -10,19 +10,24 @@
 //! - [`dynamics`]: floating-base RNEA / CRBA / forward dynamics and RK4, eq. (14);
 //! - [`sim`]: the simulator (payload pick/release, motor lag, divergence checks);
 //! - [`control`]: quintic trajectories, the DOB controller (eqs. 15–21), the mixer;
-//! - [`scenario`]: the paper's §5 pick/release scenario and its summary.
+//! - [`scenario`]: the paper's §5 pick/release scenario and its summary;
+//! - [`task`], [`env`], [`batch`]: the RL tasks, one environment, and the vectorised batch.
 //!
 //! The crate has no Python, network or async dependency.
 
+pub mod batch;
 pub mod control;
 pub mod dynamics;
+pub mod env;
 pub mod error;
+pub mod eval;
 pub mod kinematics;
 pub mod model;
 pub mod rng;
 pub mod scenario;
 pub mod sim;
 pub mod spatial;
+pub mod task;
 
 pub use error::{Error, Result};
 pub use model::{Model, PlantConfig};

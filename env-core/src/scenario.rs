@@ -365,8 +365,10 @@ pub fn run_dob(
         }
         q
     };
-    let q0 = measure(sim.state(), &mut rng);
-    let mut ctrl = DobController::new(gains, &model, &q0, 0.0)?;
+    // One measurement per physics step: the one taken at time t feeds the controller call
+    // at t (the first one also resets the controller).
+    let mut q_meas = measure(sim.state(), &mut rng);
+    let mut ctrl = DobController::new(gains, &model, &q_meas, 0.0)?;
     let z0 = x0.q_paper();
     let mut traj = ZetaTrajectory::hold([z0[0], z0[1], z0[2], z0[5], z0[6], z0[7]]);
     let ctrl_dt = cfg.dt * f64::from(cfg.control_every);
@@ -398,9 +400,8 @@ pub fn run_dob(
         }
         let reference = traj.eval(t);
         if k % u64::from(cfg.control_every) == 0 {
-            let q = measure(sim.state(), &mut rng);
             let t0 = Instant::now();
-            out = ctrl.step(&model, &q, &reference, ctrl_dt);
+            out = ctrl.step(&model, &q_meas, &reference, ctrl_dt);
             ctrl_ns += t0.elapsed().as_nanos();
             ctrl_calls += 1;
             sat_per_step.push(out);
@@ -424,6 +425,7 @@ pub fn run_dob(
             diverged = Some(e.to_string());
             break;
         }
+        q_meas = measure(sim.state(), &mut rng);
     }
 
     let steps_done = pos_err.len() as u64;

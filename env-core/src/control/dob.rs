@@ -63,6 +63,8 @@ pub enum GainPreset {
     /// Gains that stabilise the `qms` plant under the paper's noise (see README).
     #[default]
     Tuned,
+    /// Gains for the whole controller sampled at 50 Hz (the `motor`-mode reference policy).
+    Tuned50,
 }
 
 impl std::str::FromStr for GainPreset {
@@ -71,9 +73,10 @@ impl std::str::FromStr for GainPreset {
         match s {
             "paper" => Ok(Self::Paper),
             "tuned" => Ok(Self::Tuned),
+            "tuned50" => Ok(Self::Tuned50),
             other => Err(Error::input(
                 "gains",
-                format!("unknown gain preset `{other}` (known: paper, tuned)"),
+                format!("unknown gain preset `{other}` (known: paper, tuned, tuned50)"),
             )),
         }
     }
@@ -106,10 +109,29 @@ impl DobGains {
             g_zeta: [3.0, 3.0, 5.0, 2.0, 12.0, 10.0],
             gv_zeta: [20.0, 20.0, 12.0, 6.0, 50.0, 50.0],
             mn_sigma: [0.02, 0.02],
-            kp_sigma: [150.0, 150.0],
-            kd_sigma: [25.0, 25.0],
+            kp_sigma: [90.0, 90.0],
+            kd_sigma: [18.0, 18.0],
             g_sigma: [10.0, 10.0],
             gv_sigma: [40.0, 40.0],
+            max_tilt: 0.6,
+        }
+    }
+
+    /// The `tuned50` preset: the same structure with every loop slowed so that the whole
+    /// controller, run at 50 Hz with zero-order-hold outputs, still stabilises the plant
+    /// (σ loop ω_n ≈ 5.5 rad/s, joints ≈ 6.3 rad/s, X/Y ≈ 1 rad/s).
+    pub fn tuned50() -> Self {
+        Self {
+            mn_zeta: [1.3, 1.3, 1.3, 0.03, 0.005, 0.002],
+            kp_zeta: [1.0, 1.0, 8.0, 3.0, 40.0, 40.0],
+            kd_zeta: [1.5, 1.5, 5.0, 3.0, 10.0, 10.0],
+            g_zeta: [1.0, 1.0, 2.0, 1.5, 8.0, 8.0],
+            gv_zeta: [10.0, 10.0, 10.0, 6.0, 25.0, 25.0],
+            mn_sigma: [0.02, 0.02],
+            kp_sigma: [30.0, 30.0],
+            kd_sigma: [8.0, 8.0],
+            g_sigma: [2.0, 2.0],
+            gv_sigma: [20.0, 20.0],
             max_tilt: 0.6,
         }
     }
@@ -119,6 +141,7 @@ impl DobGains {
         match p {
             GainPreset::Paper => Self::paper(),
             GainPreset::Tuned => Self::tuned(),
+            GainPreset::Tuned50 => Self::tuned50(),
         }
     }
 
@@ -316,6 +339,21 @@ impl DobController {
     fn measured_zeta(&mut self, q: &[f64; 8]) -> [f64; 6] {
         self.psi_unwrapped += wrap_angle(q[5] - self.psi_unwrapped);
         [q[0], q[1], q[2], self.psi_unwrapped, q[6], q[7]]
+    }
+
+    /// Velocity estimates in the paper's order `[Ẋ, Ẏ, Ż, φ̇, θ̇, ψ̇, θ̇1, θ̇2]`.
+    pub fn velocity_estimates(&self) -> [f64; 8] {
+        let z = self.zeta_velocity();
+        [
+            z[0],
+            z[1],
+            z[2],
+            self.sigma[1].velocity(),
+            self.sigma[0].velocity(),
+            z[3],
+            z[4],
+            z[5],
+        ]
     }
 
     /// The current velocity estimates of ζ.

@@ -1,6 +1,9 @@
 //! Quintic polynomial trajectories (paper §4, Craig's textbook form): from `q0` to `q1` in
-//! time `T` with zero velocity and acceleration at both ends,
-//! `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`, τ = t/T, so the reference is jerk-free at the set points.
+//! time `T`, ending at rest, `q(τ) = q0 + (q1 − q0)·s(τ) + v0·T·p(τ) + a0·T²·r(τ)` with
+//! τ = t/T, `s = 10τ³ − 15τ⁴ + 6τ⁵` (rest to rest), `p = τ − 6τ³ + 8τ⁴ − 3τ⁵` and
+//! `r = (τ² − 3τ³ + 3τ⁴ − τ⁵)/2`, which carry an initial velocity v0 and acceleration a0
+//! (used when a new set point arrives while the reference is moving). Velocity and
+//! acceleration are continuous, so the reference is jerk-bounded at the set points.
 
 /// A scalar quintic segment.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -13,6 +16,10 @@ pub struct Quintic {
     pub t0: f64,
     /// Duration (s); non-positive means a step to `q1` at `t0`.
     pub duration: f64,
+    /// Initial velocity.
+    pub v0: f64,
+    /// Initial acceleration.
+    pub a0: f64,
 }
 
 impl Quintic {
@@ -26,17 +33,28 @@ impl Quintic {
                 (self.q1, 0.0, 0.0)
             };
         }
-        let tau = ((t - self.t0) / self.duration).clamp(0.0, 1.0);
+        let big_t = self.duration;
+        let tau = ((t - self.t0) / big_t).clamp(0.0, 1.0);
         let d = self.q1 - self.q0;
         let (t2, t3) = (tau * tau, tau * tau * tau);
         let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
-        let ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2) / self.duration;
-        let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (self.duration * self.duration);
-        let inside = t > self.t0 && t < self.t0 + self.duration;
-        if inside {
-            (self.q0 + d * s, d * ds, d * dds)
+        let ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2) / big_t;
+        let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (big_t * big_t);
+        let (mut q, mut qd, mut qdd) = (self.q0 + d * s, d * ds, d * dds);
+        if self.v0 != 0.0 || self.a0 != 0.0 {
+            let t4 = t2 * t2;
+            let (v0, a0) = (self.v0, self.a0);
+            q += v0 * big_t * (tau - 6.0 * t3 + 8.0 * t4 - 3.0 * t4 * tau)
+                + a0 * big_t * big_t * 0.5 * (t2 - 3.0 * t3 + 3.0 * t4 - t4 * tau);
+            qd += v0 * (1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t4)
+                + a0 * big_t * (tau - 4.5 * t2 + 6.0 * t3 - 2.5 * t4);
+            qdd += v0 / big_t * (-36.0 * tau + 96.0 * t2 - 60.0 * t3)
+                + a0 * (1.0 - 9.0 * tau + 18.0 * t2 - 10.0 * t3);
+        }
+        if t >= self.t0 && t < self.t0 + big_t {
+            (q, qd, qdd)
         } else {
-            (self.q0 + d * s, 0.0, 0.0)
+            (q, 0.0, 0.0)
         }
     }
 }
@@ -57,6 +75,8 @@ impl ZetaTrajectory {
                 q1: q,
                 t0: 0.0,
                 duration: 0.0,
+                v0: 0.0,
+                a0: 0.0,
             }),
         }
     }
@@ -70,6 +90,8 @@ impl ZetaTrajectory {
             q1: 0.0,
             t0,
             duration,
+            v0: 0.0,
+            a0: 0.0,
         }; 6];
         for k in 0..6 {
             channels[k].q0 = from[k];
@@ -77,6 +99,23 @@ impl ZetaTrajectory {
         }
         Self { channels }
     }
+    /// From the current reference state at `t0` (position, velocity, acceleration of an
+    /// earlier trajectory) to `to`, ending at rest after `duration`; yaw unwrapped as in
+    /// [`ZetaTrajectory::new`].
+    pub fn from_state(
+        from: &([f64; 6], [f64; 6], [f64; 6]),
+        to: [f64; 6],
+        t0: f64,
+        duration: f64,
+    ) -> Self {
+        let mut t = Self::new(from.0, to, t0, duration);
+        for k in 0..6 {
+            t.channels[k].v0 = from.1[k];
+            t.channels[k].a0 = from.2[k];
+        }
+        t
+    }
+
     /// The end point.
     pub fn end(&self) -> [f64; 6] {
         self.channels.map(|c| c.q1)
@@ -105,6 +144,8 @@ mod tests {
             q1: -2.0,
             t0: 3.0,
             duration: 4.0,
+            v0: 0.0,
+            a0: 0.0,
         };
         assert_eq!(c.eval(3.0), (1.0, 0.0, 0.0));
         assert_eq!(c.eval(7.0).0, -2.0);
@@ -120,6 +161,29 @@ mod tests {
         }
         // Midpoint is halfway, by symmetry.
         assert!((c.eval(5.0).0 + 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn moving_start_matches_boundary_conditions() {
+        let c = Quintic {
+            q0: 0.5,
+            q1: 2.0,
+            t0: 1.0,
+            duration: 2.0,
+            v0: -0.7,
+            a0: 1.3,
+        };
+        let (q, v, a) = c.eval(1.0);
+        assert!((q - 0.5).abs() < 1e-15 && (v + 0.7).abs() < 1e-15 && (a - 1.3).abs() < 1e-14);
+        let end = 3.0 - 1e-12;
+        let (q, v, a) = c.eval(end);
+        assert!((q - 2.0).abs() < 1e-9 && v.abs() < 1e-9 && a.abs() < 1e-9);
+        let h = 1e-5;
+        for &t in &[1.3, 2.0, 2.7] {
+            let (_, v, a) = c.eval(t);
+            assert!((v - (c.eval(t + h).0 - c.eval(t - h).0) / (2.0 * h)).abs() < 1e-7);
+            assert!((a - (c.eval(t + h).1 - c.eval(t - h).1) / (2.0 * h)).abs() < 1e-6);
+        }
     }
 
     #[test]

@@ -1,0 +1,368 @@
+//! N environments in contiguous buffers, stepped in parallel with rayon (SPEC §5–6).
+//!
+//! Buffers are row-major `[N × obs_dim]` observations (f32), `[N]` rewards (f64),
+//! terminated / truncated flags, `[N × act_dim]` reference actions (f32) and, for same-step
+//! auto-reset, `[N × obs_dim]` final observations. Each env draws only from its own
+//! generators, derived from `(seed, index)`, so results are bitwise identical for any thread
+//! count.
+//!
+//! Auto-reset modes (Gymnasium 1.x semantics):
+//! - `next_step` (default): the step after an episode ends resets that env, ignores its
+//!   action, and returns the first observation with reward 0 and both flags false;
+//! - `same_step`: an env that ends is reset at once; its last observation goes to the
+//!   final-observation buffer (SB3's `terminal_observation`), the returned one is the first
+//!   observation of the new episode;
+//! - `disabled`: ended envs must be reset with [`Batch::reset_masked`]; stepping one is an
+//!   error.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Env, EnvConfig, EnvShared, EnvSpec, StepInfo};
+use crate::error::{Error, Result};
+
+/// Auto-reset mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoReset {
+    /// Reset on the step after the episode ended.
+    #[default]
+    NextStep,
+    /// Reset in the same step; keep the final observation.
+    SameStep,
+    /// Never reset automatically.
+    Disabled,
+}
+
+impl std::str::FromStr for AutoReset {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().replace('-', "_").as_str() {
+            "next_step" => Ok(AutoReset::NextStep),
+            "same_step" => Ok(AutoReset::SameStep),
+            "disabled" => Ok(AutoReset::Disabled),
+            other => Err(Error::input(
+                "autoreset_mode",
+                format!(
+                    "unknown auto-reset mode `{other}` (known: next_step, same_step, disabled)"
+                ),
+            )),
+        }
+    }
+}
+
+/// Per-env slots of one batch step (kept apart so rayon can fill them in parallel).
+#[derive(Debug, Clone, Copy, Default)]
+struct Slot {
+    info: StepInfo,
+    needs_reset: bool,
+    has_final: bool,
+    reset_now: bool,
+}
+
+/// A batch of environments.
+#[derive(Debug)]
+pub struct Batch {
+    shared: Arc<EnvShared>,
+    envs: Vec<Env>,
+    slots: Vec<Slot>,
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    reference: Vec<f32>,
+    autoreset: AutoReset,
+    pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+/// Largest batch.
+pub const MAX_ENVS: usize = 1 << 20;
+
+impl Batch {
+    /// `num_envs` envs of `config`, seeded with `seed`, stepped on `pool` (or rayon's global
+    /// pool).
+    pub fn new(
+        config: EnvConfig,
+        num_envs: usize,
+        seed: u64,
+        autoreset: AutoReset,
+        pool: Option<Arc<rayon::ThreadPool>>,
+    ) -> Result<Self> {
+        if num_envs == 0 || num_envs > MAX_ENVS {
+            return Err(Error::input(
+                "num_envs",
+                format!("must be in 1..={MAX_ENVS}, got {num_envs}"),
+            ));
+        }
+        let shared = EnvShared::new(config)?;
+        let envs = (0..num_envs)
+            .map(|i| Env::new(shared.clone(), i as u64, seed))
+            .collect::<Result<Vec<_>>>()?;
+        let od = shared.spec.obs_dim;
+        let ad = shared.spec.act_dim;
+        let mut b = Self {
+            slots: vec![Slot::default(); num_envs],
+            obs: vec![0.0; num_envs * od],
+            final_obs: vec![0.0; num_envs * od],
+            rewards: vec![0.0; num_envs],
+            terminated: vec![false; num_envs],
+            truncated: vec![false; num_envs],
+            reference: vec![0.0; num_envs * ad],
+            envs,
+            shared,
+            autoreset,
+            pool,
+        };
+        b.refresh_outputs();
+        Ok(b)
+    }
+
+    /// A rayon pool of `threads` threads (deterministic results do not depend on it).
+    pub fn thread_pool(threads: usize) -> Result<Arc<rayon::ThreadPool>> {
+        if threads == 0 || threads > 1024 {
+            return Err(Error::input("threads", "must be in 1..=1024"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("quadmanip-{i}"))
+            .build()
+            .map(Arc::new)
+            .map_err(|e| Error::input("threads", e.to_string()))
+    }
+
+    /// Spaces.
+    pub fn spec(&self) -> &EnvSpec {
+        &self.shared.spec
+    }
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.shared.config
+    }
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    /// Never true (a batch has at least one env).
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+    /// Auto-reset mode.
+    pub fn autoreset(&self) -> AutoReset {
+        self.autoreset
+    }
+    /// Observations `[N × obs_dim]`.
+    pub fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+    /// Final observations of envs that ended in the last step (same-step mode).
+    pub fn final_observations(&self) -> &[f32] {
+        &self.final_obs
+    }
+    /// Which envs have a final observation from the last step.
+    pub fn has_final(&self, i: usize) -> bool {
+        self.slots.get(i).is_some_and(|s| s.has_final)
+    }
+    /// Rewards of the last step.
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+    /// Terminated flags of the last step.
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+    /// Truncated flags of the last step.
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+    /// Reference actions for the current observations `[N × act_dim]`.
+    pub fn reference_actions(&self) -> &[f32] {
+        &self.reference
+    }
+    /// Info of env `i` from the last step.
+    pub fn info(&self, i: usize) -> Option<&StepInfo> {
+        self.slots.get(i).map(|s| &s.info)
+    }
+    /// Whether env `i` was reset at the start of the last step (next-step mode).
+    pub fn was_reset(&self, i: usize) -> bool {
+        self.slots.get(i).is_some_and(|s| s.reset_now)
+    }
+    /// Env `i`.
+    pub fn env(&self, i: usize) -> Option<&Env> {
+        self.envs.get(i)
+    }
+
+    fn refresh_outputs(&mut self) {
+        let od = self.shared.spec.obs_dim;
+        let ad = self.shared.spec.act_dim;
+        let envs = &self.envs;
+        let obs = &mut self.obs;
+        let reference = &mut self.reference;
+        in_pool(&self.pool, || {
+            envs.par_iter()
+                .zip(obs.par_chunks_mut(od))
+                .zip(reference.par_chunks_mut(ad))
+                .for_each(|((e, o), r)| {
+                    e.observe(o);
+                    e.reference_action(r);
+                })
+        });
+    }
+
+    /// Resets every env; with `seed`, env i's generators restart from `(seed, i)`.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<()> {
+        let mask = vec![true; self.envs.len()];
+        self.reset_masked(&mask, seed)
+    }
+
+    /// Resets the envs where `mask` is true.
+    pub fn reset_masked(&mut self, mask: &[bool], seed: Option<u64>) -> Result<()> {
+        if mask.len() != self.envs.len() {
+            return Err(Error::input(
+                "mask",
+                format!("expected {} values, got {}", self.envs.len(), mask.len()),
+            ));
+        }
+        let envs = &mut self.envs;
+        let slots = &mut self.slots;
+        in_pool(&self.pool, || reset_par(envs, slots, mask, seed))?;
+        for (i, m) in mask.iter().enumerate() {
+            if *m {
+                self.rewards[i] = 0.0;
+                self.terminated[i] = false;
+                self.truncated[i] = false;
+            }
+        }
+        self.refresh_outputs();
+        Ok(())
+    }
+
+    /// Steps every env with `actions` (`[N × act_dim]`, row-major). Non-finite actions are
+    /// rejected before anything changes; finite ones are clipped to [−1, 1].
+    pub fn step(&mut self, actions: &[f32]) -> Result<()> {
+        let n = self.envs.len();
+        let ad = self.shared.spec.act_dim;
+        if actions.len() != n * ad {
+            return Err(Error::input(
+                "actions",
+                format!(
+                    "expected {n} x {ad} = {} values, got {}",
+                    n * ad,
+                    actions.len()
+                ),
+            ));
+        }
+        if let Some(k) = actions.iter().position(|v| !v.is_finite()) {
+            return Err(Error::input(
+                "actions",
+                format!(
+                    "non-finite value {} at env {}, component {}",
+                    actions[k],
+                    k / ad,
+                    k % ad
+                ),
+            ));
+        }
+        if self.autoreset == AutoReset::Disabled
+            && let Some(i) = self.slots.iter().position(|s| s.needs_reset)
+        {
+            return Err(Error::input(
+                "actions",
+                format!(
+                    "env {i} has finished its episode; reset it (reset with a mask) before stepping"
+                ),
+            ));
+        }
+        let od = self.shared.spec.obs_dim;
+        let mode = self.autoreset;
+        let envs = &mut self.envs;
+        let slots = &mut self.slots;
+        let obs = &mut self.obs;
+        let fin = &mut self.final_obs;
+        let reference = &mut self.reference;
+        in_pool(&self.pool, || {
+            envs.par_iter_mut()
+                .zip(slots.par_iter_mut())
+                .zip(obs.par_chunks_mut(od))
+                .zip(fin.par_chunks_mut(od))
+                .zip(actions.par_chunks(ad))
+                .zip(reference.par_chunks_mut(ad))
+                .for_each(|(((((env, slot), o), f), a), r)| {
+                    slot.has_final = false;
+                    slot.reset_now = false;
+                    if mode == AutoReset::NextStep && slot.needs_reset {
+                        // Reset without a seed cannot fail: the configuration was validated.
+                        let _ = env.reset(None);
+                        env.observe(o);
+                        slot.info = StepInfo::default();
+                        slot.needs_reset = false;
+                        slot.reset_now = true;
+                    } else {
+                        slot.info = env.step(a, o);
+                        if slot.info.done() {
+                            match mode {
+                                AutoReset::SameStep => {
+                                    f.copy_from_slice(o);
+                                    slot.has_final = true;
+                                    let _ = env.reset(None);
+                                    env.observe(o);
+                                }
+                                AutoReset::NextStep | AutoReset::Disabled => {
+                                    slot.needs_reset = true
+                                }
+                            }
+                        }
+                    }
+                    env.reference_action(r);
+                })
+        });
+        for (i, s) in self.slots.iter().enumerate() {
+            self.rewards[i] = s.info.reward;
+            self.terminated[i] = s.info.termination.is_some();
+            self.truncated[i] = s.info.truncated;
+        }
+        Ok(())
+    }
+
+    /// Approximate heap and inline bytes per env (batch buffers included).
+    pub fn bytes_per_env(&self) -> usize {
+        let od = self.shared.spec.obs_dim;
+        let ad = self.shared.spec.act_dim;
+        let env = std::mem::size_of::<Env>() + std::mem::size_of::<Slot>();
+        let track = self
+            .envs
+            .first()
+            .map_or(0, |e| e.track_final_errors().len() * 24);
+        let buffers = 2 * od * 4 + ad * 4 + 8 + 2;
+        env + track + buffers
+    }
+
+    /// Runs `f` on the batch's thread pool.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        in_pool(&self.pool, f)
+    }
+}
+
+fn in_pool<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
+}
+
+fn reset_par(envs: &mut [Env], slots: &mut [Slot], mask: &[bool], seed: Option<u64>) -> Result<()> {
+    envs.par_iter_mut()
+        .zip(slots.par_iter_mut())
+        .zip(mask.par_iter())
+        .map(|((e, s), m)| {
+            if *m {
+                e.reset(seed)?;
+                *s = Slot::default();
+            }
+            Ok(())
+        })
+        .collect::<Result<Vec<()>>>()
+        .map(|_| ())
+}
