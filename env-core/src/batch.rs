@@ -200,10 +200,12 @@ impl Batch {
         let envs = &self.envs;
         let obs = &mut self.obs;
         let reference = &mut self.reference;
-        in_pool(&self.pool, || {
+        let min_len = min_len(&self.pool, envs.len());
+        in_pool(&self.pool, envs.len(), || {
             envs.par_iter()
                 .zip(obs.par_chunks_mut(od))
                 .zip(reference.par_chunks_mut(ad))
+                .with_min_len(min_len)
                 .for_each(|((e, o), r)| {
                     e.observe(o);
                     e.reference_action(r);
@@ -227,7 +229,10 @@ impl Batch {
         }
         let envs = &mut self.envs;
         let slots = &mut self.slots;
-        in_pool(&self.pool, || reset_par(envs, slots, mask, seed))?;
+        let ml = min_len(&self.pool, envs.len());
+        in_pool(&self.pool, envs.len(), || {
+            reset_par(envs, slots, mask, seed, ml)
+        })?;
         for (i, m) in mask.iter().enumerate() {
             if *m {
                 self.rewards[i] = 0.0;
@@ -282,13 +287,15 @@ impl Batch {
         let obs = &mut self.obs;
         let fin = &mut self.final_obs;
         let reference = &mut self.reference;
-        in_pool(&self.pool, || {
+        let ml = min_len(&self.pool, n);
+        in_pool(&self.pool, n, || {
             envs.par_iter_mut()
                 .zip(slots.par_iter_mut())
                 .zip(obs.par_chunks_mut(od))
                 .zip(fin.par_chunks_mut(od))
                 .zip(actions.par_chunks(ad))
                 .zip(reference.par_chunks_mut(ad))
+                .with_min_len(ml)
                 .for_each(|(((((env, slot), o), f), a), r)| {
                     slot.has_final = false;
                     slot.reset_now = false;
@@ -341,21 +348,42 @@ impl Batch {
 
     /// Runs `f` on the batch's thread pool.
     pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        in_pool(&self.pool, f)
+        in_pool(&self.pool, self.envs.len().max(2), f)
     }
 }
 
-fn in_pool<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R + Send) -> R {
+/// Whether work runs unsplit on the caller's thread: a one-thread pool, or a single env
+/// (nothing to parallelise, and a hand-off to the pool costs more than the step).
+fn sequential(pool: &Option<Arc<rayon::ThreadPool>>, n: usize) -> bool {
+    n <= 1 || pool.as_ref().is_some_and(|p| p.current_num_threads() == 1)
+}
+
+fn min_len(pool: &Option<Arc<rayon::ThreadPool>>, n: usize) -> usize {
+    if sequential(pool, n) { usize::MAX } else { 1 }
+}
+
+fn in_pool<R: Send>(
+    pool: &Option<Arc<rayon::ThreadPool>>,
+    n: usize,
+    f: impl FnOnce() -> R + Send,
+) -> R {
     match pool {
-        Some(p) => p.install(f),
-        None => f(),
+        Some(p) if !sequential(pool, n) => p.install(f),
+        _ => f(),
     }
 }
 
-fn reset_par(envs: &mut [Env], slots: &mut [Slot], mask: &[bool], seed: Option<u64>) -> Result<()> {
+fn reset_par(
+    envs: &mut [Env],
+    slots: &mut [Slot],
+    mask: &[bool],
+    seed: Option<u64>,
+    min_len: usize,
+) -> Result<()> {
     envs.par_iter_mut()
         .zip(slots.par_iter_mut())
         .zip(mask.par_iter())
+        .with_min_len(min_len)
         .map(|((e, s), m)| {
             if *m {
                 e.reset(seed)?;

@@ -16,6 +16,7 @@
 //! The crate has no Python, network or async dependency.
 
 pub mod batch;
+pub mod bench;
 pub mod control;
 pub mod dynamics;
 pub mod env;
@@ -23,6 +24,7 @@ pub mod error;
 pub mod eval;
 pub mod kinematics;
 pub mod model;
+pub mod render;
 pub mod rng;
 pub mod scenario;
 pub mod sim;

@@ -9,9 +9,13 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::control::{DobGains, GainPreset, eq33_check, eq33_table};
+use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::eval::evaluate_reference;
 use quadmanip_core::scenario::{ScenarioConfig, run_dob, write_trajectory_csv};
-use quadmanip_core::{Error, Model, PlantConfig};
+use quadmanip_core::task::TaskKind;
+use quadmanip_core::{Error, Model, PlantConfig, bench};
 
 #[derive(Parser)]
 #[command(
@@ -46,6 +50,69 @@ enum OnOff {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Evaluates the reference policy on seeded episodes of an environment.
+    Eval {
+        /// Task id: Reach-v0, PickPlace-v0, Track-v0 (or quadmanip/…).
+        #[arg(long)]
+        task: String,
+        /// Action mode: motor, dob, setpoint.
+        #[arg(long, default_value = "dob")]
+        action_mode: String,
+        /// Policy: dob (the analytic reference).
+        #[arg(long, default_value = "dob")]
+        policy: String,
+        /// Episodes.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Configuration overrides as a JSON object, e.g. '{"noise": {"enabled": true}}'.
+        #[arg(long, default_value = "{}")]
+        set: String,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Throughput of the batch: env and physics steps/s per batch size, mode and threads.
+    Bench {
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Seconds per measurement (each is the median of 5).
+        #[arg(long, default_value_t = 0.2)]
+        seconds: f64,
+        /// Batch sizes.
+        #[arg(long, value_delimiter = ',', default_value = "1,64,1024,4096")]
+        sizes: Vec<usize>,
+    },
+    /// Renders a frame of an environment (binary PPM) after some reference-policy steps.
+    Render {
+        /// Task id.
+        #[arg(long, default_value = "PickPlace-v0")]
+        task: String,
+        /// Action mode.
+        #[arg(long, default_value = "setpoint")]
+        action_mode: String,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Reference-policy steps before the frame.
+        #[arg(long, default_value_t = 50)]
+        steps: usize,
+        /// Width.
+        #[arg(long, default_value_t = 480)]
+        width: usize,
+        /// Height.
+        #[arg(long, default_value_t = 360)]
+        height: usize,
+        /// Output file (.ppm).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Checks a DOB gain preset against the design constraints of eq. (33) at the
     /// configurations of the paper scenario (with and without the payload).
     Gains {
@@ -95,8 +162,130 @@ fn preset(g: Gains) -> (GainPreset, &'static str) {
     }
 }
 
+fn env_config(task: &str, mode: &str, set: &str) -> Result<EnvConfig, Error> {
+    let task: TaskKind = task.parse()?;
+    let mode: ActionMode = mode.parse()?;
+    let ov: serde_json::Value = serde_json::from_str(set).map_err(|e| Error::InvalidInput {
+        name: "--set".into(),
+        reason: format!("not a JSON object: {e}"),
+    })?;
+    EnvConfig::with_overrides(task, mode, &ov)
+}
+
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
+        Command::Eval {
+            task,
+            action_mode,
+            policy,
+            episodes,
+            seed,
+            set,
+            threads,
+            json,
+        } => {
+            if policy != "dob" {
+                return Err(Error::InvalidInput {
+                    name: "--policy".into(),
+                    reason: format!("unknown policy `{policy}` (known: dob)"),
+                });
+            }
+            if episodes == 0 || episodes > 1_000_000 {
+                return Err(Error::InvalidInput {
+                    name: "--episodes".into(),
+                    reason: "must be in 1..=1000000".into(),
+                });
+            }
+            let cfg = env_config(&task, &action_mode, &set)?;
+            let pool = threads.map(Batch::thread_pool).transpose()?;
+            let t0 = std::time::Instant::now();
+            let r = evaluate_reference(cfg, episodes, seed, 256, pool)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).map_err(|e| Error::Parse(e.to_string()))?
+                );
+            } else {
+                println!(
+                    "{} / {} / policy {}: {} episodes, seed {} ({:.1} s)",
+                    r.task,
+                    r.action_mode,
+                    r.policy,
+                    r.episodes,
+                    r.seed,
+                    t0.elapsed().as_secs_f64()
+                );
+                println!("  success rate          {:>8.1} %", 100.0 * r.success_rate);
+                println!(
+                    "  final position error  {:>8.2} mm mean, {:.2} mm p95",
+                    1e3 * r.pos_err_mean_m,
+                    1e3 * r.pos_err_p95_m
+                );
+                println!(
+                    "  final orientation err {:>8.2} deg mean, {:.2} deg p95",
+                    r.ori_err_mean_rad.to_degrees(),
+                    r.ori_err_p95_rad.to_degrees()
+                );
+                println!(
+                    "  settling time         {:>8.2} s mean (settled episodes)",
+                    r.settling_time_mean_s
+                );
+                println!("  control effort (RMS)  {:>8.3}", r.effort_rms_mean);
+                println!("  chattering (TV/s)     {:>8.2}", r.chattering_mean);
+                println!(
+                    "  return                {:>8.2} mean, length {:.1} steps",
+                    r.return_mean, r.length_mean
+                );
+                println!("  outcomes              {:?}", r.outcomes);
+            }
+            Ok(())
+        }
+        Command::Bench {
+            json,
+            seconds,
+            sizes,
+        } => {
+            let report = bench::run(&sizes, seconds)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report)
+                        .map_err(|e| Error::Parse(e.to_string()))?
+                );
+            } else {
+                print!("{}", bench::table(&report));
+            }
+            Ok(())
+        }
+        Command::Render {
+            task,
+            action_mode,
+            seed,
+            steps,
+            width,
+            height,
+            out,
+        } => {
+            let cfg = env_config(&task, &action_mode, "{}")?;
+            let mut b = Batch::new(cfg, 1, seed, AutoReset::Disabled, None)?;
+            for _ in 0..steps {
+                let a = b.reference_actions().to_vec();
+                b.step(&a)?;
+                if b.info(0).is_some_and(|i| i.done()) {
+                    break;
+                }
+            }
+            let env = b.env(0).ok_or_else(|| Error::Parse("no env".into()))?;
+            let f = quadmanip_core::render::render(env, width, height)?;
+            let mut bytes = format!("P6\n{} {}\n255\n", f.width, f.height).into_bytes();
+            bytes.extend_from_slice(&f.data);
+            std::fs::write(&out, bytes).map_err(|e| Error::Io {
+                path: out.display().to_string(),
+                reason: e.to_string(),
+            })?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
         Command::Gains {
             gains,
             gains_file,

@@ -1,0 +1,39 @@
+//! Batch step throughput (SPEC §8): N = 256 and 1024 Reach-v0 envs in `dob` mode (DOB inner
+//! loop at 1 kHz, 20 physics steps per env step) on 1 and 2 rayon threads.
+
+#![allow(clippy::unwrap_used)]
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use quadmanip_core::batch::{AutoReset, Batch};
+use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::task::TaskKind;
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("batch_step_reach_dob");
+    g.sample_size(20);
+    for n in [256usize, 1024] {
+        for threads in [1usize, 2] {
+            let pool = Batch::thread_pool(threads).unwrap();
+            let mut b = Batch::new(
+                EnvConfig::new(TaskKind::Reach, ActionMode::Dob),
+                n,
+                0,
+                AutoReset::NextStep,
+                Some(pool),
+            )
+            .unwrap();
+            let mut a = vec![0.0f32; b.reference_actions().len()];
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(format!("n{n}_threads{threads}"), |bch| {
+                bch.iter(|| {
+                    a.copy_from_slice(b.reference_actions());
+                    b.step(&a).unwrap();
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
