@@ -4,10 +4,14 @@
 SHELL := /bin/bash
 .SHELLFLAGS := -euo pipefail -c
 CARGO ?= cargo
+PYTHON ?= python3
 RESULTS ?= results
 BIN := target/release/quadmanip
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.deps-stamp
 
-.PHONY: all build demo test fmt clippy cargo-test bench toolchain clean
+.PHONY: all build demo test fmt clippy cargo-test python pytest bench bench-python toolchain clean
 
 all: build
 
@@ -37,11 +41,28 @@ clippy:
 cargo-test:
 	$(CARGO) test --workspace --locked
 
-test: toolchain fmt clippy cargo-test
+# The virtualenv with every Python dependency (PyPI only), reinstalled when the list changes.
+$(STAMP): requirements-dev.txt
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --upgrade pip
+	$(VPY) -m pip install --quiet -r requirements-dev.txt
+	touch $(STAMP)
+
+# Build the quadmanip package with maturin into .venv.
+python: toolchain $(STAMP)
+	cd env-py && ../$(VENV)/bin/maturin develop --release --quiet
+
+pytest: python
+	$(VPY) -m pytest env-py/tests -q
+
+test: toolchain fmt clippy cargo-test pytest
 
 bench:
-	$(CARGO) bench --bench physics
+	$(CARGO) bench -p quadmanip-core
+
+bench-python: python
+	$(VPY) bench/bench_python.py
 
 clean:
 	$(CARGO) clean
-	rm -rf $(RESULTS)
+	rm -rf $(RESULTS) $(VENV)

@@ -352,10 +352,22 @@ impl Batch {
     }
 }
 
-/// Whether work runs unsplit on the caller's thread: a one-thread pool, or a single env
-/// (nothing to parallelise, and a hand-off to the pool costs more than the step).
+static FORCE_SEQUENTIAL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Makes every batch of this process step on the caller's thread. Meant for the child of a
+/// `fork()`: rayon's worker threads do not survive a fork, so a pool inherited from the
+/// parent would deadlock (the Python bindings call this from a `pthread_atfork` child
+/// hook). Results are the same either way.
+pub fn force_sequential(on: bool) {
+    FORCE_SEQUENTIAL.store(on, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Whether work runs unsplit on the caller's thread: forced (after a fork), a one-thread
+/// pool, or a single env (nothing to parallelise; a hand-off costs more than the step).
 fn sequential(pool: &Option<Arc<rayon::ThreadPool>>, n: usize) -> bool {
-    n <= 1 || pool.as_ref().is_some_and(|p| p.current_num_threads() == 1)
+    FORCE_SEQUENTIAL.load(std::sync::atomic::Ordering::Relaxed)
+        || n <= 1
+        || pool.as_ref().is_some_and(|p| p.current_num_threads() == 1)
 }
 
 fn min_len(pool: &Option<Arc<rayon::ThreadPool>>, n: usize) -> usize {

@@ -730,6 +730,10 @@ pub struct EnvSpec {
     pub act_dim: usize,
     /// Observation names.
     pub obs_names: Vec<String>,
+    /// Lower bounds of the observation entries (documented physical ranges).
+    pub obs_low: Vec<f32>,
+    /// Upper bounds of the observation entries.
+    pub obs_high: Vec<f32>,
     /// Action names.
     pub action_names: Vec<String>,
     /// Agent step (s).
@@ -775,6 +779,7 @@ impl EnvShared {
         .collect();
         let mut obs_names: Vec<String> = OBS_BASE_NAMES.iter().map(|s| s.to_string()).collect();
         obs_names.extend(action_names.iter().map(|a| format!("prev_{a}")));
+        let (obs_low, obs_high) = observation_bounds(&config, act_dim);
         let dt = 1.0 / config.physics_hz;
         let substeps = config.substeps();
         let max_steps = (config.episode_seconds * config.control_hz)
@@ -810,6 +815,8 @@ impl EnvShared {
                 obs_dim: obs_names.len(),
                 act_dim,
                 obs_names,
+                obs_low,
+                obs_high,
                 action_names,
                 control_dt: config.control_dt(),
                 max_steps,
@@ -826,6 +833,53 @@ impl EnvShared {
             config,
         }))
     }
+}
+
+/// Bounds of every observation entry: the arena (episodes end at its faces; 1 m margin for
+/// the measurement noise and the arm), angles, unit vectors, the simulator's divergence
+/// limits for the rates, and [0, 1] or [−1, 1] for flags and actions.
+fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, Vec<f32>) {
+    let l = &cfg.limits;
+    let lim = crate::sim::DivergenceLimits::default();
+    let pi = std::f64::consts::PI;
+    let span = l.arena_half.iter().fold(0.0f64, |m, v| m.max(*v));
+    let mut hi = vec![0.0f64; 40];
+    for k in 0..3 {
+        hi[k] = l.arena_half[k] + 1.0;
+        hi[17 + k] = l.arena_half[k] + 1.5;
+        hi[26 + k] = 2.0 * span + 3.0;
+        hi[35 + k] = pi + 0.01;
+    }
+    hi[3] = pi + 0.1;
+    hi[4] = pi / 2.0 + 0.1;
+    hi[5] = 1.0;
+    hi[6] = 1.0;
+    hi[7] = 2.0 * pi;
+    hi[8] = 2.0 * pi;
+    for k in 9..12 {
+        hi[k] = 2.0 * lim.max_speed;
+    }
+    for k in 12..15 {
+        hi[k] = 1.0e4;
+    }
+    hi[15] = 2.0 * lim.max_joint_rate;
+    hi[16] = 2.0 * lim.max_joint_rate;
+    for k in 20..26 {
+        hi[k] = 1.0;
+    }
+    for k in 29..35 {
+        hi[k] = 1.0;
+    }
+    hi[38] = 1.0;
+    hi[39] = 1.0;
+    let mut lo: Vec<f64> = hi.iter().map(|v| -v).collect();
+    lo[38] = 0.0;
+    lo[39] = 0.0;
+    let mut low: Vec<f32> = lo.iter().map(|v| *v as f32).collect();
+    let mut high: Vec<f32> = hi.iter().map(|v| *v as f32).collect();
+    low.extend(std::iter::repeat_n(-1.0, act_dim));
+    high.extend(std::iter::repeat_n(1.0, act_dim));
+    (low, high)
 }
 
 #[derive(Debug, Clone, PartialEq)]

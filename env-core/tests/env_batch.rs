@@ -35,6 +35,14 @@ fn spaces_and_names_are_consistent() {
             assert_eq!(s.act_dim, if task == TaskKind::PickPlace { 7 } else { 6 });
             assert_eq!(b.observations().len(), 2 * s.obs_dim);
             assert!(b.observations().iter().all(|v| v.is_finite()));
+            for (k, v) in b.observations().iter().enumerate() {
+                let j = k % s.obs_dim;
+                assert!(
+                    s.obs_low[j] <= *v && *v <= s.obs_high[j],
+                    "{} = {v}",
+                    s.obs_names[j]
+                );
+            }
             assert!(
                 b.reference_actions()
                     .iter()

@@ -74,6 +74,50 @@ pub fn paper_velocity_jacobian(q: &[f64; 8]) -> MassMatrix {
     j
 }
 
+/// `J̇(q, q̇)·q̇` for [`paper_velocity_jacobian`]: `d(Rᵀ)/dt·Ẋ = −ω_b × (Rᵀ Ẋ)` and
+/// `Ė(φ, θ)·η̇`.
+pub fn paper_jacobian_dot_times_qdot(q: &[f64; 8], qdot: &[f64; 8]) -> super::GenVec {
+    let (phi, theta, psi) = (q[3], q[4], q[5]);
+    let (dphi, dtheta) = (qdot[3], qdot[4]);
+    let eta_dot = Vector3::new(qdot[3], qdot[4], qdot[5]);
+    let r = rot_zyx(phi, theta, psi);
+    let (sp, cp) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
+    let omega = e * eta_dot;
+    let v_b = r.transpose() * Vector3::new(qdot[0], qdot[1], qdot[2]);
+    let lin = -omega.cross(&v_b);
+    let e_dot = Matrix3::new(
+        0.0,
+        0.0,
+        -ct * dtheta,
+        0.0,
+        -sp * dphi,
+        cp * ct * dphi - sp * st * dtheta,
+        0.0,
+        -cp * dphi,
+        -sp * ct * dphi - cp * st * dtheta,
+    );
+    let ang = e_dot * eta_dot;
+    super::GenVec::from([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z, 0.0, 0.0])
+}
+
+/// Bias `C(q, q̇)q̇ + G(q)` of eq. (14) in the paper's coordinates:
+/// `Jᵀ·(M_ν J̇q̇ + h_ν(ν))` with `ν = J q̇`, evaluated as one RNEA call at `ν̇ = J̇q̇`.
+pub fn bias_forces_paper(
+    model: &Model,
+    payload_kg: f64,
+    q: &[f64; 8],
+    qdot: &[f64; 8],
+) -> super::GenVec {
+    let j = paper_velocity_jacobian(q);
+    let nu = j * super::GenVec::from(*qdot);
+    let nu_dot = paper_jacobian_dot_times_qdot(q, qdot);
+    let r = rot_zyx(q[3], q[4], q[5]);
+    let h = super::rnea(model, payload_kg, &r, [q[6], q[7]], &nu, &nu_dot, true);
+    j.transpose() * h
+}
+
 /// `M(q)` of eq. (14) in the paper's coordinates `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]`:
 /// `Jᵀ·M_ν·J` (kinetic energy is coordinate-independent).
 pub fn mass_matrix_paper(model: &Model, payload_kg: f64, q: &[f64; 8]) -> MassMatrix {

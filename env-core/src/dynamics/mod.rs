@@ -27,7 +27,7 @@ use crate::kinematics::{Pose, euler_zyx};
 use crate::model::Model;
 use crate::spatial::{Force, Transform, rot_z};
 
-pub use crba::{crba, crba_with, mass_matrix_paper};
+pub use crba::{bias_forces_paper, crba, crba_with, mass_matrix_paper};
 pub use energy::{kinetic_energy_bodies, mechanical_energy, momentum_world};
 pub use forward::{Derivative, forward_dynamics, rk4_step, state_derivative};
 pub use rnea::{rnea, rnea_with};

@@ -1,0 +1,271 @@
+"""Gymnasium environments over the Rust core.
+
+``QuadmanipEnv`` is a single :class:`gymnasium.Env`; ``QuadmanipVectorEnv`` is the native Rust
+batch as a :class:`gymnasium.vector.VectorEnv`. Both take the task id, ``action_mode``
+(``"motor"``, ``"dob"`` or ``"setpoint"``) and configuration overrides as keyword arguments
+whose names are the fields of the core's ``EnvConfig`` (``episode_seconds=5.0``,
+``noise={"enabled": True}``, ``reward={"pos": 2.0}``, ...). Unknown or invalid fields raise
+:class:`quadmanip.errors.ConfigError` naming the field.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from . import errors
+from ._native import VecEnv as _NativeVecEnv
+
+TERMINATION_REASONS = ("success", "crash", "tilt", "out_of_bounds", "diverged", "dropped")
+EPISODE_FIELDS = (
+    "return",
+    "length",
+    "success",
+    "final_pos_err",
+    "final_ori_err",
+    "settling_time",
+    "effort_rms",
+    "chattering",
+)
+
+
+def _task_id(task: str) -> str:
+    return task.split("/", 1)[1] if task.startswith("quadmanip/") else task
+
+
+def _config_json(config: dict[str, Any]) -> str:
+    try:
+        return json.dumps(config)
+    except TypeError as e:
+        raise errors.ConfigError(f"configuration is not JSON-serialisable: {e}") from None
+
+
+def _as_actions(actions: Any, n: int, ad: int) -> np.ndarray:
+    try:
+        a = np.asarray(actions, dtype=np.float32)
+    except (TypeError, ValueError) as e:
+        raise errors.InvalidInputError(f"invalid input `actions`: not numeric: {e}") from None
+    if a.size != n * ad:
+        raise errors.InvalidInputError(
+            f"invalid input `actions`: expected {n} x {ad} values, got shape {a.shape}"
+        )
+    return np.ascontiguousarray(a.reshape(n, ad))
+
+
+def _spaces(native: _NativeVecEnv) -> tuple[gym.spaces.Box, gym.spaces.Box, dict]:
+    spec = json.loads(native.spec_json())
+    low = np.asarray(spec["obs_low"], dtype=np.float32)
+    high = np.asarray(spec["obs_high"], dtype=np.float32)
+    obs = gym.spaces.Box(low, high, dtype=np.float32)
+    act = gym.spaces.Box(-1.0, 1.0, shape=(spec["act_dim"],), dtype=np.float32)
+    return obs, act, spec
+
+
+class QuadmanipEnv(gym.Env):
+    """One QMS environment (a batch of one in Rust)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        task: str = "Reach-v0",
+        action_mode: str = "dob",
+        render_mode: str | None = None,
+        render_width: int = 480,
+        render_height: int = 360,
+        **config: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
+        self.render_mode = render_mode
+        self._size = (int(render_width), int(render_height))
+        self._native = _NativeVecEnv(
+            _task_id(task), action_mode, 1, 0, "disabled", _config_json(config)
+        )
+        self.observation_space, self.action_space, self._spec = _spaces(self._native)
+        self.task = self._spec["task"]
+        self.action_mode = self._spec["action_mode"]
+        self.obs_names: list[str] = self._spec["obs_names"]
+        self.action_names: list[str] = self._spec["action_names"]
+        self.reward_terms: list[str] = self._spec["reward_terms"]
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self._spec["control_dt"])))
+        self._needs_reset = True
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None and self._needs_reset and not hasattr(self, "_seeded"):
+            seed = int(self.np_random.integers(0, 2**63 - 1))
+        self._seeded = True
+        obs = self._native.reset(seed=seed)
+        self._needs_reset = False
+        return obs[0], {"reference_action": self._native.reference_actions()[0]}
+
+    def step(self, action):
+        a = _as_actions(action, 1, self.action_space.shape[0])
+        obs, rew, term, trunc = self._native.step(a)
+        info = self._info(bool(term[0] or trunc[0]))
+        return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
+
+    def _info(self, done: bool) -> dict[str, Any]:
+        terms = self._native.reward_terms()[0]
+        success, pos, ori = self._native.task_status()
+        code = int(self._native.termination_codes()[0])
+        info: dict[str, Any] = {
+            "reward_terms": {k: float(v) for k, v in zip(self.reward_terms, terms)},
+            "is_success": bool(success[0]),
+            "pos_err": float(pos[0]),
+            "ori_err": float(ori[0]),
+            "termination_reason": TERMINATION_REASONS[code] if code >= 0 else None,
+            "reference_action": self._native.reference_actions()[0],
+        }
+        if done:
+            stats = self._native.episode_stats()[0]
+            info["episode_stats"] = {k: float(v) for k, v in zip(EPISODE_FIELDS, stats)}
+        return info
+
+    def reference_action(self) -> np.ndarray:
+        """The analytic DOB controller's action for the current observation."""
+        return self._native.reference_actions()[0]
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._native.render(0, *self._size)
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+class QuadmanipVectorEnv(gym.vector.VectorEnv):
+    """The native Rust batch as a Gymnasium vector env (``metadata["autoreset_mode"]``)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    _MODES = {
+        "next_step": AutoresetMode.NEXT_STEP,
+        "same_step": AutoresetMode.SAME_STEP,
+        "disabled": AutoresetMode.DISABLED,
+    }
+
+    def __init__(
+        self,
+        task: str = "Reach-v0",
+        num_envs: int = 1,
+        action_mode: str = "dob",
+        autoreset_mode: str | AutoresetMode = "next_step",
+        render_mode: str | None = None,
+        render_width: int = 480,
+        render_height: int = 360,
+        threads: int | None = None,
+        seed: int = 0,
+        **config: Any,
+    ) -> None:
+        config.pop("max_episode_steps", None)
+        if isinstance(autoreset_mode, AutoresetMode):
+            autoreset_mode = {v: k for k, v in self._MODES.items()}[autoreset_mode]
+        if autoreset_mode not in self._MODES:
+            raise errors.ConfigError(
+                f"unknown autoreset_mode {autoreset_mode!r} (known: {', '.join(self._MODES)})"
+            )
+        if render_mode is not None and render_mode != "rgb_array":
+            raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
+        self._native = _NativeVecEnv(
+            _task_id(task), action_mode, int(num_envs), int(seed), autoreset_mode, _config_json(config), threads
+        )
+        self.num_envs = self._native.num_envs
+        self.single_observation_space, self.single_action_space, self._spec = _spaces(self._native)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = render_mode
+        self._size = (int(render_width), int(render_height))
+        self.metadata = dict(
+            self.metadata,
+            autoreset_mode=self._MODES[autoreset_mode],
+            render_fps=int(round(1.0 / self._spec["control_dt"])),
+        )
+        self.task = self._spec["task"]
+        self.action_mode = self._spec["action_mode"]
+        self.obs_names: list[str] = self._spec["obs_names"]
+        self.action_names: list[str] = self._spec["action_names"]
+        self.reward_terms: list[str] = self._spec["reward_terms"]
+        self._seeded = False
+
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        mask = None
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], dtype=bool)
+            if mask.shape != (self.num_envs,):
+                raise errors.InvalidInputError(
+                    f"invalid input `reset_mask`: expected shape ({self.num_envs},), got {mask.shape}"
+                )
+        if isinstance(seed, (list, tuple)):
+            if any(s is not None for s in seed[1:]) or len(seed) != self.num_envs:
+                raise errors.InvalidInputError(
+                    "invalid input `seed`: pass one int; env i then draws from (seed, i)"
+                )
+            seed = seed[0]
+        if seed is None and not self._seeded:
+            seed = int(np.random.SeedSequence().generate_state(2, dtype=np.uint64)[0] >> np.uint64(1))
+        self._seeded = True
+        obs = self._native.reset(seed=seed, mask=mask)
+        return obs, self._infos(reset=True)
+
+    def step(self, actions):
+        a = _as_actions(actions, self.num_envs, self.single_action_space.shape[0])
+        obs, rew, term, trunc = self._native.step(a)
+        infos = self._infos(reset=False)
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
+            has_final = self._native.has_final()
+            if has_final.any():
+                infos["final_obs"] = np.where(has_final[:, None], self._native.final_observations(), 0.0)
+                infos["_final_obs"] = has_final
+        return obs, rew, term, trunc, infos
+
+    def _infos(self, reset: bool) -> dict[str, Any]:
+        n = self.num_envs
+        ones = np.ones(n, dtype=bool)
+        infos: dict[str, Any] = {"reference_action": self._native.reference_actions(), "_reference_action": ones}
+        if reset:
+            return infos
+        terms = self._native.reward_terms()
+        infos["reward_terms"] = {k: terms[:, i] for i, k in enumerate(self.reward_terms)}
+        infos["_reward_terms"] = ones
+        success, pos, ori = self._native.task_status()
+        infos.update(is_success=success, _is_success=ones, pos_err=pos, _pos_err=ones, ori_err=ori, _ori_err=ones)
+        codes = self._native.termination_codes()
+        done = codes >= 0
+        if done.any():
+            infos["termination_reason"] = np.array(
+                [TERMINATION_REASONS[c] if c >= 0 else "" for c in codes], dtype=object
+            )
+            infos["_termination_reason"] = done
+        stats = self._native.episode_stats()
+        ended = ~np.isnan(stats[:, 0])
+        if ended.any():
+            infos["episode_stats"] = {k: stats[:, i] for i, k in enumerate(EPISODE_FIELDS)}
+            infos["_episode_stats"] = ended
+        was_reset = self._native.was_reset()
+        if was_reset.any():
+            infos["autoreset"] = was_reset
+            infos["_autoreset"] = was_reset
+        return infos
+
+    def reference_actions(self) -> np.ndarray:
+        """The analytic DOB controller's actions for the current observations (num_envs, act_dim)."""
+        return self._native.reference_actions()
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(self._native.render(i, *self._size) for i in range(self.num_envs))
+
+    def render_env(self, index: int = 0) -> np.ndarray:
+        """One env's frame (height, width, 3)."""
+        return self._native.render(index, *self._size)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass

@@ -1,0 +1,45 @@
+"""Exception tree of quadmanip. Errors raised by the Rust core arrive as these classes.
+
+- ``QuadmanipError``: base of everything quadmanip raises.
+- ``ConfigError`` (also ``ValueError``): an invalid or unknown configuration field; the message
+  names the field (e.g. ``reach.pos_tol``).
+- ``InvalidInputError`` (also ``ValueError``): a wrong shape, dtype, length or a non-finite value
+  (NaN/inf actions); the message names the argument.
+- ``UnreachableError`` (also ``ValueError``): an end-effector pose the arm cannot reach.
+- ``SimulationError`` (also ``RuntimeError``): the simulation diverged.
+- ``QuadmanipIOError`` (also ``OSError``): a file could not be read or written.
+"""
+
+
+class QuadmanipError(Exception):
+    """Base class of quadmanip's errors."""
+
+
+class ConfigError(QuadmanipError, ValueError):
+    """Invalid configuration; the message names the field."""
+
+
+class InvalidInputError(QuadmanipError, ValueError):
+    """Wrong shape, dtype or value of an argument (including NaN/inf actions)."""
+
+
+class UnreachableError(QuadmanipError, ValueError):
+    """The requested end-effector pose is unreachable."""
+
+
+class SimulationError(QuadmanipError, RuntimeError):
+    """The simulation diverged."""
+
+
+class QuadmanipIOError(QuadmanipError, OSError):
+    """A file could not be read or written."""
+
+
+__all__ = [
+    "QuadmanipError",
+    "ConfigError",
+    "InvalidInputError",
+    "UnreachableError",
+    "SimulationError",
+    "QuadmanipIOError",
+]

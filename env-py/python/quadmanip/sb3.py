@@ -1,0 +1,147 @@
+"""A native Stable-Baselines3 ``VecEnv`` over the Rust batch.
+
+SB3's same-step reset semantics: when an env's episode ends, ``step_wait`` returns the first
+observation of its next episode, and the last one in ``infos[i]["terminal_observation"]``;
+``infos[i]["TimeLimit.truncated"]`` is true when it ended by the time limit only. Works under
+``VecNormalize`` and ``VecMonitor``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from . import errors
+from ._native import VecEnv as _NativeVecEnv
+from .env import EPISODE_FIELDS, TERMINATION_REASONS, _as_actions, _config_json, _spaces, _task_id
+
+
+class QuadmanipSB3VecEnv(VecEnv):
+    """``num_envs`` QMS environments stepped in Rust, as an SB3 ``VecEnv``."""
+
+    def __init__(
+        self,
+        task: str = "Reach-v0",
+        num_envs: int = 1,
+        action_mode: str = "dob",
+        seed: int = 0,
+        render_mode: str | None = None,
+        render_width: int = 480,
+        render_height: int = 360,
+        threads: int | None = None,
+        **config: Any,
+    ) -> None:
+        if render_mode is not None and render_mode != "rgb_array":
+            raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
+        self._native = _NativeVecEnv(
+            _task_id(task), action_mode, int(num_envs), int(seed), "same_step", _config_json(config), threads
+        )
+        obs_space, act_space, self._spec = _spaces(self._native)
+        self.render_mode = render_mode
+        self._size = (int(render_width), int(render_height))
+        self.task = self._spec["task"]
+        self.action_mode = self._spec["action_mode"]
+        self._attrs: dict[str, list[Any]] = {}
+        self._actions: np.ndarray | None = None
+        self._next_seed: int | None = int(seed)
+        super().__init__(self._native.num_envs, obs_space, act_space)
+
+    # -- core API ---------------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else self._next_seed
+        self._next_seed = None
+        obs = self._native.reset(seed=seed)
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = _as_actions(actions, self.num_envs, self.action_space.shape[0])
+
+    def step_wait(self):
+        if self._actions is None:
+            raise errors.InvalidInputError("invalid input `actions`: step_async was not called")
+        obs, rew, term, trunc = self._native.step(self._actions)
+        self._actions = None
+        dones = term | trunc
+        success, pos, ori = self._native.task_status()
+        infos: list[dict[str, Any]] = [
+            {"is_success": bool(success[i]), "pos_err": float(pos[i]), "ori_err": float(ori[i])}
+            for i in range(self.num_envs)
+        ]
+        if dones.any():
+            final = self._native.final_observations()
+            codes = self._native.termination_codes()
+            stats = self._native.episode_stats()
+            for i in np.flatnonzero(dones):
+                infos[i]["terminal_observation"] = final[i]
+                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                infos[i]["termination_reason"] = TERMINATION_REASONS[codes[i]] if codes[i] >= 0 else None
+                infos[i]["episode_stats"] = {k: float(v) for k, v in zip(EPISODE_FIELDS, stats[i])}
+        return obs, rew.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        pass
+
+    # -- attributes and methods -------------------------------------------------------------
+    def _indices(self, indices: VecEnvIndices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        idx = self._indices(indices)
+        if attr_name in self._attrs:
+            return [self._attrs[attr_name][i] for i in idx]
+        shared = {
+            "render_mode": self.render_mode,
+            "task": self.task,
+            "action_mode": self.action_mode,
+            "observation_space": self.observation_space,
+            "action_space": self.action_space,
+            "obs_names": self._spec["obs_names"],
+            "action_names": self._spec["action_names"],
+            "reward_terms": self._spec["reward_terms"],
+            "spec": None,
+        }
+        if attr_name not in shared:
+            raise AttributeError(f"quadmanip envs have no attribute {attr_name!r}")
+        return [shared[attr_name] for _ in idx]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        store = self._attrs.setdefault(attr_name, [None] * self.num_envs)
+        for i in self._indices(indices):
+            store[i] = value
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        idx = self._indices(indices)
+        if method_name == "render":
+            return [self._native.render(i, *self._size) for i in idx]
+        if method_name == "reference_action":
+            ref = self._native.reference_actions()
+            return [ref[i] for i in idx]
+        raise AttributeError(f"quadmanip envs have no method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None for _ in range(self.num_envs)]
+        return [self._native.render(i, *self._size) for i in range(self.num_envs)]
+
+    def reference_actions(self) -> np.ndarray:
+        """The analytic DOB controller's actions for the current observations."""
+        return self._native.reference_actions()
+
+
+def make_vec_env(env_id: str = "quadmanip/Reach-v0", num_envs: int = 1, **kwargs: Any) -> QuadmanipSB3VecEnv:
+    """``num_envs`` envs of ``env_id`` (``quadmanip/Reach-v0`` or ``Reach-v0``) as an SB3 VecEnv."""
+    return QuadmanipSB3VecEnv(task=env_id, num_envs=num_envs, **kwargs)
+
+
+__all__ = ["QuadmanipSB3VecEnv", "make_vec_env"]

@@ -1,0 +1,728 @@
+//! Python bindings of quadmanip (`quadmanip._native`). Thin: they convert, validate and
+//! delegate to `quadmanip-core`; no physics or task logic lives here.
+//!
+//! - `VecEnv`: a [`Batch`] of environments. Stepping copies the actions out of NumPy, then
+//!   releases the GIL (`py.detach`) while the Rust-owned buffers are stepped on rayon, and
+//!   copies the results into new arrays.
+//! - `Model`: FK/IK, mass matrix and bias forces (paper and free-flyer coordinates), forward
+//!   dynamics, RK4 rollouts and the URDF, for analysis and validation.
+//!
+//! Errors map to the exception tree of `quadmanip.errors` (configuration and input errors are
+//! also `ValueError`s). A panic (a bug) is caught at this boundary and raised as
+//! `quadmanip.errors.QuadmanipError`; none reaches Python as a `PanicException`.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::{Arc, Once};
+
+use nalgebra::{Matrix3, Vector3};
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyType;
+use quadmanip_core::batch::{AutoReset, Batch};
+use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
+use quadmanip_core::env::{ActionMode, EnvConfig, Termination};
+use quadmanip_core::kinematics::{IkOptions, Pose, fk, ik};
+use quadmanip_core::task::TaskKind;
+use quadmanip_core::{Error, Model, PlantConfig};
+
+/// Converts a core error into the matching `quadmanip.errors` exception.
+fn py_err(e: Error) -> PyErr {
+    let name = match &e {
+        Error::InvalidConfig { .. } | Error::Parse(_) => "ConfigError",
+        Error::InvalidInput { .. } => "InvalidInputError",
+        Error::Unreachable(_) => "UnreachableError",
+        Error::Diverged(_) => "SimulationError",
+        Error::Io { .. } => "QuadmanipIOError",
+    };
+    Python::attach(|py| {
+        let cls = py
+            .import("quadmanip.errors")
+            .and_then(|m| m.getattr(name))
+            .and_then(|c| c.cast_into::<PyType>().map_err(PyErr::from));
+        match cls {
+            Ok(t) => PyErr::from_type(t, e.to_string()),
+            Err(_) => PyValueError::new_err(e.to_string()),
+        }
+    })
+}
+
+fn input_err(name: &str, reason: impl Into<String>) -> PyErr {
+    py_err(Error::InvalidInput {
+        name: name.into(),
+        reason: reason.into(),
+    })
+}
+
+/// Runs `f`, turning a panic (a bug) into `QuadmanipError`.
+fn guarded<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            Python::attach(|py| {
+                let cls = py
+                    .import("quadmanip.errors")
+                    .and_then(|m| m.getattr("QuadmanipError"))
+                    .and_then(|c| c.cast_into::<PyType>().map_err(PyErr::from));
+                Err(match cls {
+                    Ok(t) => PyErr::from_type(t, format!("internal error (please report): {msg}")),
+                    Err(e) => e,
+                })
+            })
+        }
+    }
+}
+
+fn vec1<'py, T: numpy::Element>(py: Python<'py>, v: Vec<T>) -> Bound<'py, PyArray1<T>> {
+    Array1::from_vec(v).into_pyarray(py)
+}
+
+fn mat2<'py, T: numpy::Element>(
+    py: Python<'py>,
+    v: Vec<T>,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Bound<'py, PyArray2<T>>> {
+    Array2::from_shape_vec((rows, cols), v)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+fn termination_code(t: Option<Termination>) -> i8 {
+    match t {
+        None => -1,
+        Some(Termination::Success) => 0,
+        Some(Termination::Crash) => 1,
+        Some(Termination::Tilt) => 2,
+        Some(Termination::OutOfBounds) => 3,
+        Some(Termination::Diverged) => 4,
+        Some(Termination::Dropped) => 5,
+    }
+}
+
+/// A batch of QMS environments stepped in Rust.
+#[pyclass(module = "quadmanip._native", name = "VecEnv")]
+struct PyVecEnv {
+    batch: Batch,
+}
+
+#[pymethods]
+impl PyVecEnv {
+    #[new]
+    #[pyo3(signature = (task, action_mode = "dob", num_envs = 1, seed = 0, autoreset = "next_step", config_json = "{}", threads = None))]
+    fn new(
+        task: &str,
+        action_mode: &str,
+        num_envs: usize,
+        seed: u64,
+        autoreset: &str,
+        config_json: &str,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
+        guarded(|| {
+            let task: TaskKind = task.parse().map_err(py_err)?;
+            let mode: ActionMode = action_mode.parse().map_err(py_err)?;
+            let ar: AutoReset = autoreset.parse().map_err(py_err)?;
+            let ov: serde_json::Value = serde_json::from_str(config_json)
+                .map_err(|e| py_err(Error::Parse(format!("config is not valid JSON: {e}"))))?;
+            let cfg = EnvConfig::with_overrides(task, mode, &ov).map_err(py_err)?;
+            let pool = threads
+                .map(Batch::thread_pool)
+                .transpose()
+                .map_err(py_err)?;
+            let batch = Batch::new(cfg, num_envs, seed, ar, pool).map_err(py_err)?;
+            Ok(Self { batch })
+        })
+    }
+
+    /// Number of envs.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+    /// Observation length.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.batch.spec().obs_dim
+    }
+    /// Action length.
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.batch.spec().act_dim
+    }
+    /// Auto-reset mode name.
+    #[getter]
+    fn autoreset(&self) -> &'static str {
+        match self.batch.autoreset() {
+            AutoReset::NextStep => "next_step",
+            AutoReset::SameStep => "same_step",
+            AutoReset::Disabled => "disabled",
+        }
+    }
+    /// The spaces as JSON.
+    fn spec_json(&self) -> PyResult<String> {
+        serde_json::to_string(self.batch.spec()).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+    /// The full configuration as JSON.
+    fn config_json(&self) -> PyResult<String> {
+        serde_json::to_string(self.batch.config()).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    /// Resets (all, or where `mask` is true); returns the observations.
+    #[pyo3(signature = (seed = None, mask = None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        mask: Option<PyReadonlyArray1<'py, bool>>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        guarded(|| {
+            let n = self.batch.len();
+            let mask: Vec<bool> = match mask {
+                Some(m) => m
+                    .as_slice()
+                    .map_err(|e| input_err("mask", e.to_string()))?
+                    .to_vec(),
+                None => vec![true; n],
+            };
+            let batch = &mut self.batch;
+            py.detach(|| batch.reset_masked(&mask, seed))
+                .map_err(py_err)?;
+            self.observations(py)
+        })
+    }
+
+    /// Steps with `actions` (float32, shape (num_envs, act_dim)); returns
+    /// (observations, rewards, terminated, truncated).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        guarded(|| {
+            let (n, ad) = (self.batch.len(), self.batch.spec().act_dim);
+            let shape = actions.shape();
+            if shape != [n, ad] {
+                return Err(input_err(
+                    "actions",
+                    format!("expected shape ({n}, {ad}), got {shape:?}"),
+                ));
+            }
+            let owned: Vec<f32> = match actions.as_slice() {
+                Ok(s) => s.to_vec(),
+                Err(_) => actions.as_array().iter().copied().collect(),
+            };
+            let batch = &mut self.batch;
+            py.detach(|| batch.step(&owned)).map_err(py_err)?;
+            Ok((
+                self.observations(py)?,
+                vec1(py, self.batch.rewards().to_vec()),
+                vec1(py, self.batch.terminated().to_vec()),
+                vec1(py, self.batch.truncated().to_vec()),
+            ))
+        })
+    }
+
+    /// Current observations (num_envs, obs_dim).
+    fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        mat2(
+            py,
+            self.batch.observations().to_vec(),
+            self.batch.len(),
+            self.batch.spec().obs_dim,
+        )
+    }
+    /// The reference policy's actions for the current observations (num_envs, act_dim).
+    fn reference_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        mat2(
+            py,
+            self.batch.reference_actions().to_vec(),
+            self.batch.len(),
+            self.batch.spec().act_dim,
+        )
+    }
+    /// Last observations of envs that ended in the last step (same-step mode).
+    fn final_observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        mat2(
+            py,
+            self.batch.final_observations().to_vec(),
+            self.batch.len(),
+            self.batch.spec().obs_dim,
+        )
+    }
+    /// Which envs have a final observation from the last step.
+    fn has_final<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        vec1(
+            py,
+            (0..self.batch.len())
+                .map(|i| self.batch.has_final(i))
+                .collect(),
+        )
+    }
+    /// Which envs were reset at the start of the last step (next-step mode).
+    fn was_reset<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        vec1(
+            py,
+            (0..self.batch.len())
+                .map(|i| self.batch.was_reset(i))
+                .collect(),
+        )
+    }
+    /// Reward terms of the last step (num_envs, 8), in `spec.reward_terms` order.
+    fn reward_terms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.batch.len();
+        let v: Vec<f64> = (0..n)
+            .flat_map(|i| self.batch.info(i).map_or([0.0; 8], |x| x.reward_terms))
+            .collect();
+        mat2(py, v, n, 8)
+    }
+    /// Termination code per env: −1 none, 0 success, 1 crash, 2 tilt, 3 out_of_bounds,
+    /// 4 diverged, 5 dropped.
+    fn termination_codes<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i8>> {
+        vec1(
+            py,
+            (0..self.batch.len())
+                .map(|i| termination_code(self.batch.info(i).and_then(|x| x.termination)))
+                .collect(),
+        )
+    }
+    /// Whether each env's task has succeeded in its episode, and its true errors
+    /// (success, pos_err m, ori_err rad).
+    #[allow(clippy::type_complexity)]
+    fn task_status<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<f64>>,
+    ) {
+        let n = self.batch.len();
+        let info = |i| self.batch.info(i).copied().unwrap_or_default();
+        (
+            vec1(py, (0..n).map(|i| info(i).success).collect()),
+            vec1(py, (0..n).map(|i| info(i).pos_err).collect()),
+            vec1(py, (0..n).map(|i| info(i).ori_err).collect()),
+        )
+    }
+    /// Statistics of episodes that ended in the last step (num_envs, 8): return, length,
+    /// success, final_pos_err, final_ori_err, settling_time, effort_rms, chattering;
+    /// NaN rows for envs whose episode did not end.
+    fn episode_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.batch.len();
+        let mut v = Vec::with_capacity(n * 8);
+        for i in 0..n {
+            match self.batch.info(i).and_then(|x| x.episode) {
+                Some(e) => v.extend_from_slice(&[
+                    e.ret,
+                    e.length as f64,
+                    f64::from(u8::from(e.success)),
+                    e.final_pos_err,
+                    e.final_ori_err,
+                    e.settling_time,
+                    e.effort_rms,
+                    e.chattering,
+                ]),
+                None => v.extend_from_slice(&[f64::NAN; 8]),
+            }
+        }
+        mat2(py, v, n, 8)
+    }
+    /// An RGB frame (height, width, 3) of env `index`.
+    #[pyo3(signature = (index = 0, width = 480, height = 360))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        index: usize,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        guarded(|| {
+            let env = self.batch.env(index).ok_or_else(|| {
+                input_err(
+                    "index",
+                    format!("no env {index} in a batch of {}", self.batch.len()),
+                )
+            })?;
+            let f = quadmanip_core::render::render(env, width, height).map_err(py_err)?;
+            Array3::from_shape_vec((f.height, f.width, 3), f.data)
+                .map(|a| a.into_pyarray(py))
+                .map_err(|e| PyValueError::new_err(e.to_string()))
+        })
+    }
+    /// Steps `steps` times with the reference actions entirely in Rust (benchmarks compare
+    /// this with stepping from Python).
+    fn step_reference_n(&mut self, py: Python<'_>, steps: usize) -> PyResult<()> {
+        guarded(|| {
+            let batch = &mut self.batch;
+            py.detach(|| {
+                let mut a = vec![0.0f32; batch.reference_actions().len()];
+                for _ in 0..steps {
+                    a.copy_from_slice(batch.reference_actions());
+                    batch.step(&a)?;
+                }
+                Ok(())
+            })
+            .map_err(py_err)
+        })
+    }
+    /// Per-segment (position, orientation) mean final errors of `Track-v0` for env `index`.
+    fn track_final_errors(&self, index: usize) -> PyResult<Vec<(f64, f64)>> {
+        self.batch
+            .env(index)
+            .map(|e| e.track_final_errors())
+            .ok_or_else(|| input_err("index", format!("no env {index}")))
+    }
+}
+
+fn arr_fixed<const N: usize>(a: &PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<[f64; N]> {
+    let v: Vec<f64> = a.as_array().iter().copied().collect();
+    if v.len() != N {
+        return Err(input_err(
+            name,
+            format!("expected {N} values, got {}", v.len()),
+        ));
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(input_err(name, "contains a non-finite value"));
+    }
+    let mut out = [0.0; N];
+    out.copy_from_slice(&v);
+    Ok(out)
+}
+
+fn gen_to_py<'py>(py: Python<'py>, g: &GenVec) -> Bound<'py, PyArray1<f64>> {
+    vec1(py, g.iter().copied().collect())
+}
+
+fn mm_to_py<'py>(py: Python<'py>, m: &dynamics::MassMatrix) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let mut v = Vec::with_capacity(64);
+    for r in 0..8 {
+        for c in 0..8 {
+            v.push(m[(r, c)]);
+        }
+    }
+    mat2(py, v, 8, 8)
+}
+
+fn inputs_of(u: [f64; 6]) -> Inputs {
+    Inputs {
+        rotor: [u[0], u[1], u[2], u[3]],
+        joint: [u[4], u[5]],
+    }
+}
+
+fn check_payload(p: f64) -> PyResult<f64> {
+    if p.is_finite() && p >= 0.0 {
+        Ok(p)
+    } else {
+        Err(input_err(
+            "payload_kg",
+            format!("must be finite and >= 0, got {p}"),
+        ))
+    }
+}
+
+/// The plant: kinematics and dynamics for analysis and validation.
+#[pyclass(module = "quadmanip._native", name = "Model", frozen)]
+struct PyModel {
+    model: Arc<Model>,
+}
+
+#[pymethods]
+impl PyModel {
+    #[new]
+    #[pyo3(signature = (preset = "qms", config_toml = None))]
+    fn new(preset: &str, config_toml: Option<&str>) -> PyResult<Self> {
+        let cfg = match config_toml {
+            Some(t) => PlantConfig::from_toml_str(t).map_err(py_err)?,
+            None => PlantConfig::preset(preset).map_err(py_err)?,
+        };
+        Ok(Self {
+            model: Arc::new(Model::new(cfg).map_err(py_err)?),
+        })
+    }
+    /// The plant configuration as TOML.
+    fn config_toml(&self) -> PyResult<String> {
+        self.model.config.to_toml_string().map_err(py_err)
+    }
+    /// The plant configuration as JSON.
+    fn config_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.model.config).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+    /// URDF of the plant with `payload_kg` at the end-effector.
+    #[pyo3(signature = (payload_kg = 0.0))]
+    fn urdf(&self, payload_kg: f64) -> PyResult<String> {
+        Ok(self.model.urdf(check_payload(payload_kg)?))
+    }
+    /// End-effector pose (4, 4) for paper coordinates q = [X, Y, Z, φ, θ, ψ, θ1, θ2].
+    fn fk<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let q = arr_fixed::<8>(&q, "q")?;
+        let t = fk(&self.model, &q).to_homogeneous();
+        mat2(py, t.iter().flatten().copied().collect(), 4, 4)
+    }
+    /// ζ = [X, Y, Z, ψ, θ1, θ2] putting the end-effector at the (4, 4) pose `T` (eqs. 6–13);
+    /// `psi` is the preferred yaw in the degenerate cases.
+    #[pyo3(signature = (t, psi = None))]
+    fn ik<'py>(
+        &self,
+        py: Python<'py>,
+        t: PyReadonlyArray2<'py, f64>,
+        psi: Option<f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        if t.shape() != [4, 4] {
+            return Err(input_err(
+                "T",
+                format!("expected shape (4, 4), got {:?}", t.shape()),
+            ));
+        }
+        let a = t.as_array();
+        let pose = Pose {
+            rot: Matrix3::from_fn(|r, c| a[[r, c]]),
+            pos: Vector3::new(a[[0, 3]], a[[1, 3]], a[[2, 3]]),
+        };
+        let (z, _) = ik(
+            &self.model,
+            &pose,
+            IkOptions {
+                psi,
+                upper_branch: false,
+            },
+        )
+        .map_err(py_err)?;
+        Ok(vec1(py, z.to_vec()))
+    }
+    /// M(q) of eq. (14) in paper coordinates (8, 8).
+    #[pyo3(signature = (q, payload_kg = 0.0))]
+    fn mass_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'py, f64>,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let q = arr_fixed::<8>(&q, "q")?;
+        mm_to_py(
+            py,
+            &dynamics::mass_matrix_paper(&self.model, check_payload(payload_kg)?, &q),
+        )
+    }
+    /// C(q, q̇)q̇ + G(q) of eq. (14) in paper coordinates (8,).
+    #[pyo3(signature = (q, qdot, payload_kg = 0.0))]
+    fn bias_forces<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'py, f64>,
+        qdot: PyReadonlyArray1<'py, f64>,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let q = arr_fixed::<8>(&q, "q")?;
+        let qd = arr_fixed::<8>(&qdot, "qdot")?;
+        Ok(gen_to_py(
+            py,
+            &dynamics::bias_forces_paper(&self.model, check_payload(payload_kg)?, &q, &qd),
+        ))
+    }
+    /// Mass matrix in free-flyer coordinates ν = [v_body, ω_body, θ̇1, θ̇2] (Pinocchio's) at a
+    /// 17-state.
+    #[pyo3(signature = (state, payload_kg = 0.0))]
+    fn free_flyer_mass_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyReadonlyArray1<'py, f64>,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let x = State::from_slice(&arr_fixed::<17>(&state, "state")?).map_err(py_err)?;
+        mm_to_py(
+            py,
+            &dynamics::crba(&self.model, check_payload(payload_kg)?, x.theta()),
+        )
+    }
+    /// Bias h(q, ν) (Pinocchio's `nle`) in free-flyer coordinates at a 17-state.
+    #[pyo3(signature = (state, payload_kg = 0.0))]
+    fn free_flyer_bias<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyReadonlyArray1<'py, f64>,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = State::from_slice(&arr_fixed::<17>(&state, "state")?).map_err(py_err)?;
+        let h = dynamics::rnea(
+            &self.model,
+            check_payload(payload_kg)?,
+            &x.rot_world_body(),
+            x.theta(),
+            &x.nu(),
+            &GenVec::zeros(),
+            true,
+        );
+        Ok(gen_to_py(py, &h))
+    }
+    /// Generalised force τ_ν of inputs [F1, F2, F3, F4, τ1, τ2] (saturated) at a 17-state.
+    fn input_forces<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyReadonlyArray1<'py, f64>,
+        inputs: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = State::from_slice(&arr_fixed::<17>(&state, "state")?).map_err(py_err)?;
+        let u = inputs_of(arr_fixed::<6>(&inputs, "inputs")?).saturated(&self.model);
+        let tau = dynamics::generalized_force(
+            &self.model,
+            &x.rot_world_body(),
+            x.theta(),
+            x.theta_dot(),
+            &u,
+            &Wrench::default(),
+        );
+        Ok(gen_to_py(py, &tau))
+    }
+    /// ν̇ (free-flyer coordinates) under inputs at a 17-state.
+    #[pyo3(signature = (state, inputs, payload_kg = 0.0))]
+    fn forward_dynamics<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyReadonlyArray1<'py, f64>,
+        inputs: PyReadonlyArray1<'py, f64>,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = State::from_slice(&arr_fixed::<17>(&state, "state")?).map_err(py_err)?;
+        let u = inputs_of(arr_fixed::<6>(&inputs, "inputs")?).saturated(&self.model);
+        let d = dynamics::state_derivative(
+            &self.model,
+            check_payload(payload_kg)?,
+            &x,
+            &u,
+            &Wrench::default(),
+            true,
+        )
+        .ok_or_else(|| py_err(Error::Diverged("singular mass matrix".into())))?;
+        Ok(gen_to_py(py, &d.nu_dot))
+    }
+    /// RK4 rollout: states (T+1, 17) from `state0` (17,) under `inputs` (T, 6), zero-order
+    /// hold, step `dt`.
+    #[pyo3(signature = (state0, inputs, dt = 0.001, payload_kg = 0.0))]
+    fn rollout<'py>(
+        &self,
+        py: Python<'py>,
+        state0: PyReadonlyArray1<'py, f64>,
+        inputs: PyReadonlyArray2<'py, f64>,
+        dt: f64,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        guarded(|| {
+            let x0 = State::from_slice(&arr_fixed::<17>(&state0, "state0")?).map_err(py_err)?;
+            let shape = inputs.shape();
+            if shape.len() != 2 || shape[1] != 6 {
+                return Err(input_err(
+                    "inputs",
+                    format!("expected shape (T, 6), got {shape:?}"),
+                ));
+            }
+            if !(dt.is_finite() && dt > 0.0 && dt <= 0.05) {
+                return Err(input_err("dt", format!("must be in (0, 0.05], got {dt}")));
+            }
+            let payload = check_payload(payload_kg)?;
+            let u: Vec<f64> = inputs.as_array().iter().copied().collect();
+            if u.iter().any(|v| !v.is_finite()) {
+                return Err(input_err("inputs", "contains a non-finite value"));
+            }
+            let model = self.model.clone();
+            let t = shape[0];
+            let out = py.detach(move || -> Result<Vec<f64>, Error> {
+                let mut out = Vec::with_capacity((t + 1) * 17);
+                out.extend_from_slice(x0.0.as_slice());
+                let mut x = x0;
+                for k in 0..t {
+                    let row = &u[6 * k..6 * k + 6];
+                    let uk = inputs_of([row[0], row[1], row[2], row[3], row[4], row[5]])
+                        .saturated(&model);
+                    x = dynamics::rk4_step(
+                        &model,
+                        payload,
+                        &x,
+                        |_| uk,
+                        &Wrench::default(),
+                        dt,
+                        true,
+                    )
+                    .ok_or_else(|| Error::Diverged(format!("non-finite state at step {k}")))?;
+                    out.extend_from_slice(x.0.as_slice());
+                }
+                Ok(out)
+            });
+            mat2(py, out.map_err(py_err)?, t + 1, 17)
+        })
+    }
+}
+
+/// Task ids known to the core.
+#[pyfunction]
+fn task_ids() -> Vec<&'static str> {
+    TaskKind::ALL.iter().map(|t| t.id()).collect()
+}
+
+/// Action modes known to the core.
+#[pyfunction]
+fn action_modes() -> Vec<&'static str> {
+    ActionMode::ALL.iter().map(|m| m.name()).collect()
+}
+
+/// The default configuration of a task and mode, as JSON.
+#[pyfunction]
+fn default_config_json(task: &str, action_mode: &str) -> PyResult<String> {
+    let task: TaskKind = task.parse().map_err(py_err)?;
+    let mode: ActionMode = action_mode.parse().map_err(py_err)?;
+    serde_json::to_string(&EnvConfig::new(task, mode))
+        .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+extern "C" fn after_fork_in_child() {
+    quadmanip_core::batch::force_sequential(true);
+}
+
+static FORK_HOOK: Once = Once::new();
+
+/// Registers the fork hook: rayon's threads do not survive `fork()` (SB3's `SubprocVecEnv`
+/// forks), so in a child every batch steps on the calling thread instead of deadlocking.
+#[allow(unsafe_code)]
+fn register_fork_hook() {
+    FORK_HOOK.call_once(|| {
+        // SAFETY: `pthread_atfork` only stores the function pointers; the child handler
+        // stores to an atomic, which is async-signal-safe.
+        unsafe {
+            libc::pthread_atfork(None, None, Some(after_fork_in_child));
+        }
+    });
+}
+
+/// Native module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    register_fork_hook();
+    m.add_class::<PyVecEnv>()?;
+    m.add_class::<PyModel>()?;
+    m.add_function(wrap_pyfunction!(task_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(action_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
