@@ -118,6 +118,7 @@ def test_fk_ik_round_trip_and_errors(model):
     T = model.fk(q)
     assert T.shape == (4, 4)
     assert np.allclose(model.ik(T), zeta, atol=1e-12)
+    assert np.array_equal(model.fk(list(q)), T)  # any array-like
     bad = T.copy()
     bad[0, 0] += 0.2
     with pytest.raises(errors.InvalidInputError):

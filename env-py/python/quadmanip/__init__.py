@@ -14,7 +14,7 @@ dynamics for analysis: :class:`Model`.
 from __future__ import annotations
 
 from . import errors  # noqa: F401  (first: the native module raises these classes)
-from ._native import Model, __version__, action_modes, default_config_json, task_ids
+from ._native import __version__, action_modes, default_config_json, task_ids
 from .env import QuadmanipEnv, QuadmanipVectorEnv
 from .errors import (
     ConfigError,
@@ -24,6 +24,7 @@ from .errors import (
     SimulationError,
     UnreachableError,
 )
+from .model import Model
 from .policy import DOBPolicy
 
 ENV_IDS = tuple(f"quadmanip/{t}" for t in task_ids())
