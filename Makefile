@@ -51,9 +51,11 @@ $(STAMP): requirements-dev.txt
 # Build the quadmanip package with maturin into .venv.
 python: toolchain $(STAMP)
 	cd env-py && ../$(VENV)/bin/maturin develop --release --quiet
+	$(VPY) env-py/gen_proto.py --check
+	$(CARGO) build --release --locked --bin quadmanip-server
 
 pytest: python
-	$(VPY) -m pytest env-py/tests -q
+	$(VPY) -m pytest env-py/tests tests -q
 
 test: toolchain fmt clippy cargo-test pytest
 

@@ -162,6 +162,7 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         render_height: int = 360,
         threads: int | None = None,
         seed: int = 0,
+        _backend: Any = None,
         **config: Any,
     ) -> None:
         config.pop("max_episode_steps", None)
@@ -173,9 +174,13 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
             )
         if render_mode is not None and render_mode != "rgb_array":
             raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
-        self._native = _NativeVecEnv(
-            _task_id(task), action_mode, int(num_envs), int(seed), autoreset_mode, _config_json(config), threads
-        )
+        if _backend is not None:
+            # A batch elsewhere with the native interface (quadmanip.remote).
+            self._native = _backend
+        else:
+            self._native = _NativeVecEnv(
+                _task_id(task), action_mode, int(num_envs), int(seed), autoreset_mode, _config_json(config), threads
+            )
         self.num_envs = self._native.num_envs
         self.single_observation_space, self.single_action_space, self._spec = _spaces(self._native)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
@@ -268,4 +273,6 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         return self._native.render(index, *self._size)
 
     def close_extras(self, **kwargs: Any) -> None:
-        pass
+        close = getattr(self._native, "close", None)
+        if close is not None:
+            close()

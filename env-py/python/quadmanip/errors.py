@@ -8,6 +8,10 @@
 - ``UnreachableError`` (also ``ValueError``): an end-effector pose the arm cannot reach.
 - ``SimulationError`` (also ``RuntimeError``): the simulation diverged.
 - ``QuadmanipIOError`` (also ``OSError``): a file could not be read or written.
+- ``RemoteError`` (``.code``: the gRPC status): a remote call failed — unknown session
+  (``NOT_FOUND``), over a server limit (``RESOURCE_EXHAUSTED``); ``AuthenticationError``
+  (``UNAUTHENTICATED``); ``ServerUnavailableError`` (also ``ConnectionError``). Invalid
+  arguments sent to a server raise ``ConfigError`` / ``InvalidInputError`` as in-process.
 """
 
 
@@ -35,6 +39,23 @@ class QuadmanipIOError(QuadmanipError, OSError):
     """A file could not be read or written."""
 
 
+class RemoteError(QuadmanipError):
+    """A remote call failed (unknown session, over a server limit, ...); ``code`` is the gRPC
+    status code name."""
+
+    def __init__(self, message: str, code: str = "UNKNOWN") -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class AuthenticationError(RemoteError):
+    """The server refused the token (missing or wrong)."""
+
+
+class ServerUnavailableError(RemoteError, ConnectionError):
+    """The server cannot be reached."""
+
+
 __all__ = [
     "QuadmanipError",
     "ConfigError",
@@ -42,4 +63,7 @@ __all__ = [
     "UnreachableError",
     "SimulationError",
     "QuadmanipIOError",
+    "RemoteError",
+    "AuthenticationError",
+    "ServerUnavailableError",
 ]

@@ -31,13 +31,19 @@ class QuadmanipSB3VecEnv(VecEnv):
         render_width: int = 480,
         render_height: int = 360,
         threads: int | None = None,
+        _backend: Any = None,
         **config: Any,
     ) -> None:
         if render_mode is not None and render_mode != "rgb_array":
             raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
-        self._native = _NativeVecEnv(
-            _task_id(task), action_mode, int(num_envs), int(seed), "same_step", _config_json(config), threads
-        )
+        if _backend is not None:
+            if _backend.autoreset != "same_step":
+                raise errors.ConfigError("an SB3 VecEnv needs a same_step batch")
+            self._native = _backend
+        else:
+            self._native = _NativeVecEnv(
+                _task_id(task), action_mode, int(num_envs), int(seed), "same_step", _config_json(config), threads
+            )
         obs_space, act_space, self._spec = _spaces(self._native)
         self.render_mode = render_mode
         self._size = (int(render_width), int(render_height))
@@ -83,7 +89,9 @@ class QuadmanipSB3VecEnv(VecEnv):
         return obs, rew.astype(np.float32), dones, infos
 
     def close(self) -> None:
-        pass
+        close = getattr(self._native, "close", None)
+        if close is not None:
+            close()
 
     # -- attributes and methods -------------------------------------------------------------
     def _indices(self, indices: VecEnvIndices) -> list[int]:

@@ -1,0 +1,240 @@
+"""Remote environments over gRPC (``quadmanip-server``), with the same Gymnasium and SB3
+interfaces as the in-process ones::
+
+    venv = quadmanip.remote.make_vec("127.0.0.1:50051", "quadmanip/Reach-v0", num_envs=256)
+    sb3_env = quadmanip.remote.make_sb3_vec_env("127.0.0.1:50051", "Reach-v0", num_envs=16)
+
+A session with a batch of envs lives on the server for as long as the env object (``close()``
+ends it). Seeds, steps and rewards are bitwise identical to the in-process path. Tensors
+travel as packed little-endian bytes. A token is sent as ``authorization: Bearer <token>``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import grpc
+import numpy as np
+
+from . import errors
+from ._proto.quadmanip.v1 import env_pb2 as pb
+from ._proto.quadmanip.v1 import env_pb2_grpc as pb_grpc
+from .env import QuadmanipVectorEnv, _config_json, _task_id
+from .sb3 import QuadmanipSB3VecEnv
+
+_DTYPES = {"float32": np.float32, "float64": np.float64, "bool": np.bool_, "int8": np.int8, "uint8": np.uint8}
+MAX_MESSAGE_BYTES = 64 << 20
+
+
+def _array(t: pb.Tensor) -> np.ndarray:
+    dt = _DTYPES.get(t.dtype)
+    if dt is None:
+        raise errors.RemoteError(f"server sent a tensor of unknown dtype {t.dtype!r}", "INTERNAL")
+    a = np.frombuffer(t.data, dtype=np.dtype(dt).newbyteorder("<"))
+    return a.reshape(tuple(t.shape)).astype(dt, copy=True)
+
+
+def _tensor(a: np.ndarray) -> pb.Tensor:
+    a = np.ascontiguousarray(a, dtype="<f4")
+    return pb.Tensor(dtype="float32", shape=list(a.shape), data=a.tobytes())
+
+
+def _raise(e: grpc.RpcError) -> None:
+    code = e.code()
+    msg = e.details() or str(code)
+    if code == grpc.StatusCode.INVALID_ARGUMENT:
+        cls = errors.ConfigError if "configuration" in msg or "config" in msg.split(":")[0] else errors.InvalidInputError
+        raise cls(msg) from None
+    if code == grpc.StatusCode.UNAUTHENTICATED:
+        raise errors.AuthenticationError(msg, code.name) from None
+    if code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED):
+        raise errors.ServerUnavailableError(msg, code.name) from None
+    raise errors.RemoteError(msg, code.name) from None
+
+
+class RemoteBatch:
+    """A server-side batch with the interface of the native ``VecEnv``."""
+
+    def __init__(
+        self,
+        address: str,
+        task: str,
+        action_mode: str = "dob",
+        num_envs: int = 1,
+        seed: int = 0,
+        autoreset: str = "next_step",
+        config_json: str = "{}",
+        token: str | None = None,
+        timeout: float | None = 60.0,
+    ) -> None:
+        opts = [
+            ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
+            ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
+        ]
+        self._channel = grpc.insecure_channel(address, options=opts)
+        self._stub = pb_grpc.EnvServiceStub(self._channel)
+        token = token if token is not None else os.environ.get("QUADMANIP_TOKEN")
+        self._md = (("authorization", f"Bearer {token}"),) if token else ()
+        self._timeout = timeout
+        spec = self._call(
+            self._stub.CreateSession,
+            pb.CreateSessionRequest(
+                task=task,
+                action_mode=action_mode,
+                num_envs=int(num_envs),
+                seed=int(seed),
+                autoreset=autoreset,
+                config_json=config_json,
+            ),
+        )
+        self._id = spec.session_id
+        self.num_envs = spec.num_envs
+        self.autoreset = spec.autoreset
+        self.obs_dim = spec.observation.shape[0]
+        self.act_dim = spec.action.shape[0]
+        self._spec = {
+            "task": spec.task,
+            "action_mode": spec.action_mode,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "obs_names": list(spec.obs_names),
+            "action_names": list(spec.action_names),
+            "obs_low": list(spec.observation.low),
+            "obs_high": list(spec.observation.high),
+            "control_dt": spec.control_dt,
+            "max_steps": spec.max_steps,
+            "reward_terms": list(spec.reward_terms),
+        }
+        self._config = spec.config_json
+        self._obs = np.zeros((self.num_envs, self.obs_dim), np.float32)
+        self._ref = np.zeros((self.num_envs, self.act_dim), np.float32)
+        self._last: pb.StepResponse | None = None
+        self._closed = False
+
+    def _call(self, fn, req):
+        if getattr(self, "_closed", False):
+            raise errors.RemoteError("this remote env is closed", "CANCELLED")
+        try:
+            return fn(req, metadata=self._md, timeout=self._timeout)
+        except grpc.RpcError as e:
+            _raise(e)
+
+    # -- the native interface -------------------------------------------------------------
+    def spec_json(self) -> str:
+        return json.dumps(self._spec)
+
+    def config_json(self) -> str:
+        return self._config
+
+    def reset(self, seed: int | None = None, mask: np.ndarray | None = None) -> np.ndarray:
+        req = pb.ResetRequest(session_id=self._id, mask=[] if mask is None else [bool(m) for m in mask])
+        if seed is not None:
+            req.seed = int(seed)
+        r = self._call(self._stub.Reset, req)
+        self._obs = _array(r.obs)
+        self._ref = _array(r.reference_action)
+        self._last = None
+        return self._obs.copy()
+
+    def step(self, actions: np.ndarray):
+        r = self._call(self._stub.Step, pb.StepRequest(session_id=self._id, actions=_tensor(actions)))
+        self._last = r
+        self._obs = _array(r.obs)
+        self._ref = _array(r.reference_action)
+        return self._obs.copy(), _array(r.rewards), _array(r.terminated), _array(r.truncated)
+
+    def _field(self, name: str, default: np.ndarray) -> np.ndarray:
+        return default if self._last is None else _array(getattr(self._last, name))
+
+    def observations(self) -> np.ndarray:
+        return self._obs.copy()
+
+    def reference_actions(self) -> np.ndarray:
+        return self._ref.copy()
+
+    def final_observations(self) -> np.ndarray:
+        return self._field("final_obs", np.zeros_like(self._obs))
+
+    def has_final(self) -> np.ndarray:
+        return self._field("has_final", np.zeros(self.num_envs, bool))
+
+    def was_reset(self) -> np.ndarray:
+        return self._field("was_reset", np.zeros(self.num_envs, bool))
+
+    def reward_terms(self) -> np.ndarray:
+        return self._field("reward_terms", np.zeros((self.num_envs, 8)))
+
+    def termination_codes(self) -> np.ndarray:
+        return self._field("termination_codes", np.full(self.num_envs, -1, np.int8))
+
+    def task_status(self):
+        z = np.zeros(self.num_envs)
+        return (
+            self._field("success", np.zeros(self.num_envs, bool)),
+            self._field("pos_err", z),
+            self._field("ori_err", z),
+        )
+
+    def episode_stats(self) -> np.ndarray:
+        return self._field("episode_stats", np.full((self.num_envs, 8), np.nan))
+
+    def render(self, index: int = 0, width: int = 480, height: int = 360) -> np.ndarray:
+        t = self._call(
+            self._stub.Render, pb.RenderRequest(session_id=self._id, index=int(index), width=int(width), height=int(height))
+        )
+        return _array(t)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._stub.CloseSession(pb.SessionRef(session_id=self._id), metadata=self._md, timeout=5.0)
+        except grpc.RpcError:
+            pass
+        self._channel.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def make_vec(
+    address: str,
+    env_id: str = "quadmanip/Reach-v0",
+    num_envs: int = 1,
+    action_mode: str = "dob",
+    autoreset_mode: str = "next_step",
+    seed: int = 0,
+    token: str | None = None,
+    render_mode: str | None = None,
+    **config: Any,
+) -> QuadmanipVectorEnv:
+    """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``)."""
+    backend = RemoteBatch(address, _task_id(env_id), action_mode, num_envs, seed, autoreset_mode, _config_json(config), token)
+    return QuadmanipVectorEnv(
+        task=env_id, num_envs=num_envs, action_mode=action_mode, autoreset_mode=autoreset_mode,
+        render_mode=render_mode, _backend=backend,
+    )
+
+
+def make_sb3_vec_env(
+    address: str,
+    env_id: str = "quadmanip/Reach-v0",
+    num_envs: int = 1,
+    action_mode: str = "dob",
+    seed: int = 0,
+    token: str | None = None,
+    render_mode: str | None = None,
+    **config: Any,
+) -> QuadmanipSB3VecEnv:
+    """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`)."""
+    backend = RemoteBatch(address, _task_id(env_id), action_mode, num_envs, seed, "same_step", _config_json(config), token)
+    return QuadmanipSB3VecEnv(task=env_id, num_envs=num_envs, action_mode=action_mode, seed=seed, render_mode=render_mode, _backend=backend)
+
+
+__all__ = ["RemoteBatch", "make_vec", "make_sb3_vec_env"]

@@ -1,0 +1,614 @@
+//! The quadmanip gRPC service (`quadmanip.v1.EnvService`, tonic + prost): sessions, each a
+//! [`Batch`] of environments, with unary and bidirectional-streaming steps, reference
+//! actions, render, limits, optional token auth, health and reflection.
+//!
+//! Thin by design: requests are decoded and validated here, the work is delegated to
+//! `quadmanip-core` on tokio's blocking pool (the batch itself steps on rayon), so the async
+//! workers never run physics.
+//!
+//! Status codes: malformed or wrong-shape request → `INVALID_ARGUMENT` naming the field;
+//! unknown session → `NOT_FOUND`; over a limit → `RESOURCE_EXHAUSTED`; missing or wrong
+//! token → `UNAUTHENTICATED`. No request can crash the server: handlers return statuses and
+//! a panic inside a blocking task becomes `INTERNAL` for that call only.
+
+use std::collections::HashMap;
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use quadmanip_core::Error;
+use quadmanip_core::batch::{AutoReset, Batch};
+use quadmanip_core::env::{ActionMode, EnvConfig, Termination};
+use quadmanip_core::task::TaskKind;
+use tokio_stream::{Stream, StreamExt};
+use tonic::{Request, Response, Status, Streaming};
+
+/// Generated protocol types and the encoded file descriptor set (for reflection).
+#[allow(missing_docs, clippy::all, clippy::pedantic, clippy::unwrap_used)]
+pub mod pb {
+    tonic::include_proto!("quadmanip.v1");
+    /// Encoded descriptors of `quadmanip/v1/env.proto`.
+    pub const FILE_DESCRIPTOR_SET: &[u8] =
+        tonic::include_file_descriptor_set!("quadmanip_v1_descriptor");
+}
+
+use pb::env_service_server::{EnvService, EnvServiceServer};
+use pb::{
+    CreateSessionRequest, Empty, RenderRequest, ResetRequest, ResetResponse, SessionRef, Space,
+    Spec, StepRequest, StepResponse, Tensor,
+};
+
+/// Server limits.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Most sessions at once.
+    pub max_sessions: usize,
+    /// Most envs in one session.
+    pub max_envs_per_session: usize,
+    /// Largest encoded or decoded message (bytes).
+    pub max_message_bytes: usize,
+    /// Sessions unused for this long are closed.
+    pub idle_timeout: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_sessions: 64,
+            max_envs_per_session: 4096,
+            max_message_bytes: 64 << 20,
+            idle_timeout: Duration::from_secs(600),
+        }
+    }
+}
+
+/// Core error → gRPC status.
+pub fn status_of(e: Error) -> Status {
+    match e {
+        Error::InvalidInput { .. }
+        | Error::InvalidConfig { .. }
+        | Error::Parse(_)
+        | Error::Unreachable(_) => Status::invalid_argument(e.to_string()),
+        Error::Diverged(_) | Error::Io { .. } => Status::internal(e.to_string()),
+    }
+}
+
+struct Session {
+    batch: Batch,
+    last_used: Instant,
+}
+
+type Shared = Arc<Mutex<Session>>;
+
+/// The service state: open sessions and limits.
+#[derive(Clone)]
+pub struct EnvServer {
+    sessions: Arc<Mutex<HashMap<String, Shared>>>,
+    limits: Limits,
+    counter: Arc<AtomicU64>,
+    salt: u64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A panic while holding the lock cannot leave a session half-stepped in a way that
+    // matters more than failing the call; keep serving.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn bytes_f32(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn tensor_f32(shape: &[usize], v: &[f32]) -> Tensor {
+    Tensor {
+        dtype: "float32".into(),
+        shape: shape.iter().map(|s| *s as u64).collect(),
+        data: bytes_f32(v),
+    }
+}
+
+fn tensor_f64(shape: &[usize], v: &[f64]) -> Tensor {
+    Tensor {
+        dtype: "float64".into(),
+        shape: shape.iter().map(|s| *s as u64).collect(),
+        data: v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+    }
+}
+
+fn tensor_bool(v: &[bool]) -> Tensor {
+    Tensor {
+        dtype: "bool".into(),
+        shape: vec![v.len() as u64],
+        data: v.iter().map(|b| u8::from(*b)).collect(),
+    }
+}
+
+fn tensor_i8(v: &[i8]) -> Tensor {
+    Tensor {
+        dtype: "int8".into(),
+        shape: vec![v.len() as u64],
+        data: v.iter().map(|b| *b as u8).collect(),
+    }
+}
+
+/// Decodes a float32 tensor of exactly `shape`; errors name `field`.
+pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Vec<f32>, Status> {
+    let t = t.ok_or_else(|| Status::invalid_argument(format!("{field}: missing")))?;
+    if t.dtype != "float32" {
+        return Err(Status::invalid_argument(format!(
+            "{field}.dtype: expected float32, got {:?}",
+            t.dtype
+        )));
+    }
+    let want: Vec<u64> = shape.iter().map(|s| *s as u64).collect();
+    if t.shape != want {
+        return Err(Status::invalid_argument(format!(
+            "{field}.shape: expected {want:?}, got {:?}",
+            t.shape
+        )));
+    }
+    let n: usize = shape.iter().product();
+    if t.data.len() != 4 * n {
+        return Err(Status::invalid_argument(format!(
+            "{field}.data: expected {} bytes for shape {want:?}, got {}",
+            4 * n,
+            t.data.len()
+        )));
+    }
+    Ok(t.data
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect())
+}
+
+fn code(t: Option<Termination>) -> i8 {
+    match t {
+        None => -1,
+        Some(Termination::Success) => 0,
+        Some(Termination::Crash) => 1,
+        Some(Termination::Tilt) => 2,
+        Some(Termination::OutOfBounds) => 3,
+        Some(Termination::Diverged) => 4,
+        Some(Termination::Dropped) => 5,
+    }
+}
+
+fn autoreset_name(a: AutoReset) -> &'static str {
+    match a {
+        AutoReset::NextStep => "next_step",
+        AutoReset::SameStep => "same_step",
+        AutoReset::Disabled => "disabled",
+    }
+}
+
+fn spec_of(id: &str, b: &Batch) -> Spec {
+    let s = b.spec();
+    Spec {
+        session_id: id.into(),
+        task: s.task.id().into(),
+        action_mode: s.action_mode.name().into(),
+        num_envs: b.len() as u32,
+        autoreset: autoreset_name(b.autoreset()).into(),
+        observation: Some(Space {
+            dtype: "float32".into(),
+            shape: vec![s.obs_dim as u64],
+            low: s.obs_low.clone(),
+            high: s.obs_high.clone(),
+        }),
+        action: Some(Space {
+            dtype: "float32".into(),
+            shape: vec![s.act_dim as u64],
+            low: vec![-1.0; s.act_dim],
+            high: vec![1.0; s.act_dim],
+        }),
+        obs_names: s.obs_names.clone(),
+        action_names: s.action_names.clone(),
+        reward_terms: s.reward_terms.clone(),
+        control_dt: s.control_dt,
+        max_steps: s.max_steps,
+        config_json: serde_json::to_string(b.config()).unwrap_or_default(),
+    }
+}
+
+/// Everything of the last step of `b`, as a response.
+pub fn step_response(b: &Batch) -> StepResponse {
+    let n = b.len();
+    let (od, ad) = (b.spec().obs_dim, b.spec().act_dim);
+    let info = |i| b.info(i).copied().unwrap_or_default();
+    let mut terms = Vec::with_capacity(8 * n);
+    let mut stats = Vec::with_capacity(8 * n);
+    for i in 0..n {
+        let x = info(i);
+        terms.extend_from_slice(&x.reward_terms);
+        match x.episode {
+            Some(e) => stats.extend_from_slice(&[
+                e.ret,
+                e.length as f64,
+                f64::from(u8::from(e.success)),
+                e.final_pos_err,
+                e.final_ori_err,
+                e.settling_time,
+                e.effort_rms,
+                e.chattering,
+            ]),
+            None => stats.extend_from_slice(&[f64::NAN; 8]),
+        }
+    }
+    StepResponse {
+        obs: Some(tensor_f32(&[n, od], b.observations())),
+        rewards: Some(tensor_f64(&[n], b.rewards())),
+        terminated: Some(tensor_bool(b.terminated())),
+        truncated: Some(tensor_bool(b.truncated())),
+        final_obs: Some(tensor_f32(&[n, od], b.final_observations())),
+        has_final: Some(tensor_bool(
+            &(0..n).map(|i| b.has_final(i)).collect::<Vec<_>>(),
+        )),
+        was_reset: Some(tensor_bool(
+            &(0..n).map(|i| b.was_reset(i)).collect::<Vec<_>>(),
+        )),
+        reward_terms: Some(tensor_f64(&[n, 8], &terms)),
+        termination_codes: Some(tensor_i8(
+            &(0..n)
+                .map(|i| code(info(i).termination))
+                .collect::<Vec<_>>(),
+        )),
+        success: Some(tensor_bool(
+            &(0..n).map(|i| info(i).success).collect::<Vec<_>>(),
+        )),
+        pos_err: Some(tensor_f64(
+            &[n],
+            &(0..n).map(|i| info(i).pos_err).collect::<Vec<_>>(),
+        )),
+        ori_err: Some(tensor_f64(
+            &[n],
+            &(0..n).map(|i| info(i).ori_err).collect::<Vec<_>>(),
+        )),
+        episode_stats: Some(tensor_f64(&[n, 8], &stats)),
+        reference_action: Some(tensor_f32(&[n, ad], b.reference_actions())),
+    }
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, Status> + Send + 'static,
+) -> Result<T, Status> {
+    match tokio::task::spawn_blocking(f).await {
+        Ok(r) => r,
+        Err(e) => Err(Status::internal(format!("worker failed: {e}"))),
+    }
+}
+
+fn step_session(sess: &Shared, req: &StepRequest) -> Result<StepResponse, Status> {
+    let mut s = lock(sess);
+    let (n, ad) = (s.batch.len(), s.batch.spec().act_dim);
+    let actions = decode_f32(req.actions.as_ref(), "actions", &[n, ad])?;
+    s.batch.step(&actions).map_err(status_of)?;
+    s.last_used = Instant::now();
+    Ok(step_response(&s.batch))
+}
+
+impl EnvServer {
+    /// A server with `limits`.
+    pub fn new(limits: Limits) -> Self {
+        let salt = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Self {
+            sessions: Arc::new(Mutex::new(HashMap::new())),
+            limits,
+            counter: Arc::new(AtomicU64::new(0)),
+            salt,
+        }
+    }
+
+    /// Open sessions.
+    pub fn session_count(&self) -> usize {
+        lock(&self.sessions).len()
+    }
+
+    fn get(&self, id: &str) -> Result<Shared, Status> {
+        lock(&self.sessions)
+            .get(id)
+            .cloned()
+            .ok_or_else(|| Status::not_found(format!("session_id: no session {id:?}")))
+    }
+
+    fn remove(&self, id: &str) -> bool {
+        lock(&self.sessions).remove(id).is_some()
+    }
+
+    /// Closes sessions idle for longer than the limit; returns how many.
+    pub fn reap_idle(&self) -> usize {
+        let timeout = self.limits.idle_timeout;
+        let mut map = lock(&self.sessions);
+        let before = map.len();
+        map.retain(|_, s| match s.try_lock() {
+            Ok(g) => g.last_used.elapsed() < timeout,
+            Err(_) => true, // in use
+        });
+        before - map.len()
+    }
+
+    /// The tonic service with the message-size limits applied.
+    pub fn into_service(self) -> EnvServiceServer<Self> {
+        let max = self.limits.max_message_bytes;
+        EnvServiceServer::new(self)
+            .max_decoding_message_size(max)
+            .max_encoding_message_size(max)
+    }
+}
+
+type StepStream = Pin<Box<dyn Stream<Item = Result<StepResponse, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl EnvService for EnvServer {
+    async fn create_session(
+        &self,
+        req: Request<CreateSessionRequest>,
+    ) -> Result<Response<Spec>, Status> {
+        let r = req.into_inner();
+        let task: TaskKind = r.task.parse().map_err(status_of)?;
+        let mode: ActionMode = if r.action_mode.is_empty() {
+            Ok(ActionMode::Dob)
+        } else {
+            r.action_mode.parse()
+        }
+        .map_err(status_of)?;
+        let ar: AutoReset = if r.autoreset.is_empty() {
+            Ok(AutoReset::NextStep)
+        } else {
+            r.autoreset.parse()
+        }
+        .map_err(status_of)?;
+        let n = r.num_envs as usize;
+        if n == 0 {
+            return Err(Status::invalid_argument("num_envs: must be at least 1"));
+        }
+        if n > self.limits.max_envs_per_session {
+            return Err(Status::resource_exhausted(format!(
+                "num_envs: {n} is above the limit of {} per session",
+                self.limits.max_envs_per_session
+            )));
+        }
+        let ov: serde_json::Value = if r.config_json.trim().is_empty() {
+            serde_json::json!({})
+        } else {
+            serde_json::from_str(&r.config_json)
+                .map_err(|e| Status::invalid_argument(format!("config_json: not JSON: {e}")))?
+        };
+        if lock(&self.sessions).len() >= self.limits.max_sessions {
+            return Err(Status::resource_exhausted(format!(
+                "sessions: the limit of {} is reached",
+                self.limits.max_sessions
+            )));
+        }
+        let seed = r.seed;
+        let batch = blocking(move || {
+            let cfg = EnvConfig::with_overrides(task, mode, &ov).map_err(status_of)?;
+            Batch::new(cfg, n, seed, ar, None).map_err(status_of)
+        })
+        .await?;
+        let k = self.counter.fetch_add(1, Ordering::Relaxed);
+        let id = format!(
+            "s{k}-{:08x}",
+            (self.salt ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15)) as u32
+        );
+        let spec = spec_of(&id, &batch);
+        let mut map = lock(&self.sessions);
+        if map.len() >= self.limits.max_sessions {
+            return Err(Status::resource_exhausted(format!(
+                "sessions: the limit of {} is reached",
+                self.limits.max_sessions
+            )));
+        }
+        map.insert(
+            id.clone(),
+            Arc::new(Mutex::new(Session {
+                batch,
+                last_used: Instant::now(),
+            })),
+        );
+        tracing::info!(session = %id, task = %task, mode = %mode, num_envs = n, "session created");
+        Ok(Response::new(spec))
+    }
+
+    async fn get_spec(&self, req: Request<SessionRef>) -> Result<Response<Spec>, Status> {
+        let id = req.into_inner().session_id;
+        let s = self.get(&id)?;
+        let spec = spec_of(&id, &lock(&s).batch);
+        Ok(Response::new(spec))
+    }
+
+    async fn reset(&self, req: Request<ResetRequest>) -> Result<Response<ResetResponse>, Status> {
+        let r = req.into_inner();
+        let sess = self.get(&r.session_id)?;
+        let out = blocking(move || {
+            let mut s = lock(&sess);
+            let n = s.batch.len();
+            let mask = if r.mask.is_empty() {
+                vec![true; n]
+            } else if r.mask.len() == n {
+                r.mask.clone()
+            } else {
+                return Err(Status::invalid_argument(format!(
+                    "mask: expected {n} values, got {}",
+                    r.mask.len()
+                )));
+            };
+            s.batch.reset_masked(&mask, r.seed).map_err(status_of)?;
+            s.last_used = Instant::now();
+            let (od, ad) = (s.batch.spec().obs_dim, s.batch.spec().act_dim);
+            Ok(ResetResponse {
+                obs: Some(tensor_f32(&[n, od], s.batch.observations())),
+                reference_action: Some(tensor_f32(&[n, ad], s.batch.reference_actions())),
+            })
+        })
+        .await?;
+        Ok(Response::new(out))
+    }
+
+    async fn step(&self, req: Request<StepRequest>) -> Result<Response<StepResponse>, Status> {
+        let r = req.into_inner();
+        let sess = self.get(&r.session_id)?;
+        let out = blocking(move || step_session(&sess, &r)).await?;
+        Ok(Response::new(out))
+    }
+
+    type StreamStepStream = StepStream;
+
+    async fn stream_step(
+        &self,
+        req: Request<Streaming<StepRequest>>,
+    ) -> Result<Response<StepStream>, Status> {
+        let mut inbound = req.into_inner();
+        let (tx, rx) = tokio::sync::mpsc::channel(4);
+        let server = self.clone();
+        tokio::spawn(async move {
+            let mut used: Vec<String> = Vec::new();
+            while let Some(msg) = inbound.next().await {
+                let r = match msg {
+                    Ok(r) => r,
+                    Err(_) => break, // the client went away
+                };
+                if !used.contains(&r.session_id) {
+                    used.push(r.session_id.clone());
+                }
+                let result = match server.get(&r.session_id) {
+                    Ok(sess) => blocking(move || step_session(&sess, &r)).await,
+                    Err(e) => Err(e),
+                };
+                if tx.send(result).await.is_err() {
+                    break;
+                }
+            }
+            for id in used {
+                if server.remove(&id) {
+                    tracing::info!(session = %id, "session closed with its stream");
+                }
+            }
+        });
+        let out = tokio_stream::wrappers::ReceiverStream::new(rx);
+        Ok(Response::new(Box::pin(out) as StepStream))
+    }
+
+    async fn reference_action(&self, req: Request<SessionRef>) -> Result<Response<Tensor>, Status> {
+        let s = self.get(&req.into_inner().session_id)?;
+        let g = lock(&s);
+        let (n, ad) = (g.batch.len(), g.batch.spec().act_dim);
+        Ok(Response::new(tensor_f32(
+            &[n, ad],
+            g.batch.reference_actions(),
+        )))
+    }
+
+    async fn render(&self, req: Request<RenderRequest>) -> Result<Response<Tensor>, Status> {
+        let r = req.into_inner();
+        let sess = self.get(&r.session_id)?;
+        let t = blocking(move || {
+            let s = lock(&sess);
+            let env = s.batch.env(r.index as usize).ok_or_else(|| {
+                Status::invalid_argument(format!("index: no env {} in the session", r.index))
+            })?;
+            let (w, h) = (
+                if r.width == 0 { 480 } else { r.width },
+                if r.height == 0 { 360 } else { r.height },
+            );
+            let f =
+                quadmanip_core::render::render(env, w as usize, h as usize).map_err(status_of)?;
+            Ok(Tensor {
+                dtype: "uint8".into(),
+                shape: vec![f.height as u64, f.width as u64, 3],
+                data: f.data,
+            })
+        })
+        .await?;
+        Ok(Response::new(t))
+    }
+
+    async fn close_session(&self, req: Request<SessionRef>) -> Result<Response<Empty>, Status> {
+        let id = req.into_inner().session_id;
+        if self.remove(&id) {
+            tracing::info!(session = %id, "session closed");
+            Ok(Response::new(Empty {}))
+        } else {
+            Err(Status::not_found(format!("session_id: no session {id:?}")))
+        }
+    }
+
+    async fn ping(&self, _req: Request<Empty>) -> Result<Response<Empty>, Status> {
+        Ok(Response::new(Empty {}))
+    }
+}
+
+/// Checks `authorization: Bearer <token>` when a token is configured.
+pub fn token_interceptor(
+    token: Option<Arc<String>>,
+) -> impl FnMut(Request<()>) -> Result<Request<()>, Status> + Clone {
+    move |req: Request<()>| {
+        let Some(t) = &token else { return Ok(req) };
+        let given = req
+            .metadata()
+            .get("authorization")
+            .and_then(|v| v.to_str().ok());
+        match given {
+            Some(v)
+                if v.strip_prefix("Bearer ")
+                    .is_some_and(|g| constant_time_eq(g.as_bytes(), t.as_bytes())) =>
+            {
+                Ok(req)
+            }
+            Some(_) => Err(Status::unauthenticated("authorization: wrong token")),
+            None => Err(Status::unauthenticated(
+                "authorization: missing bearer token",
+            )),
+        }
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// Serves on `listener` until `shutdown` resolves (in-flight calls finish first).
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    limits: Limits,
+    token: Option<String>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let server = EnvServer::new(limits.clone());
+    let reaper = server.clone();
+    let reap_every =
+        (limits.idle_timeout / 4).clamp(Duration::from_millis(50), Duration::from_secs(5));
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(reap_every);
+        loop {
+            tick.tick().await;
+            let n = reaper.reap_idle();
+            if n > 0 {
+                tracing::info!(closed = n, "idle sessions closed");
+            }
+        }
+    });
+    let (reporter, health) = tonic_health::server::health_reporter();
+    reporter.set_serving::<EnvServiceServer<EnvServer>>().await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let max = limits.max_message_bytes;
+    let env = tonic::service::interceptor::InterceptedService::new(
+        EnvServiceServer::new(server)
+            .max_decoding_message_size(max)
+            .max_encoding_message_size(max),
+        token_interceptor(token.map(Arc::new)),
+    );
+    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    tonic::transport::Server::builder()
+        .add_service(health)
+        .add_service(reflection)
+        .add_service(env)
+        .serve_with_incoming_shutdown(incoming, shutdown)
+        .await?;
+    Ok(())
+}

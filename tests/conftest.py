@@ -1,0 +1,68 @@
+"""Fixtures for the end-to-end tests: a real quadmanip-server on a loopback port."""
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parents[1]
+SERVER = Path(os.environ.get("QUADMANIP_SERVER_BIN", ROOT / "target" / "release" / "quadmanip-server"))
+
+
+class Server:
+    def __init__(self, *args: str, env: dict | None = None) -> None:
+        if not SERVER.exists():
+            pytest.fail(f"{SERVER} not built (make python builds it)")
+        self.proc = subprocess.Popen(
+            [str(SERVER), "--addr", "127.0.0.1:0", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, **(env or {})},
+        )
+        line = self.proc.stdout.readline()
+        if not line.startswith("listening on "):
+            self.proc.kill()
+            raise RuntimeError(f"server did not start: {line!r} {self.proc.stderr.read()}")
+        self.address = line.split()[-1]
+
+    def rss_kib(self) -> int:
+        for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+        return 0
+
+    def terminate(self, timeout: float = 30.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return -9
+
+
+@pytest.fixture
+def server():
+    s = Server()
+    yield s
+    s.terminate()
+
+
+@pytest.fixture
+def make_server():
+    started = []
+
+    def make(*args, **kw):
+        s = Server(*args, **kw)
+        started.append(s)
+        return s
+
+    yield make
+    for s in started:
+        s.terminate()
+    time.sleep(0)

@@ -1,0 +1,148 @@
+"""Python ↔ gRPC ↔ Rust: remote vector envs against the in-process ones, errors, load,
+graceful shutdown, and SB3 training through the remote VecEnv."""
+
+import os
+import signal
+import threading
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import quadmanip
+from quadmanip import errors, remote
+
+
+def test_remote_is_bitwise_identical_to_in_process(server):
+    kw = dict(num_envs=4, action_mode="motor", autoreset_mode="same_step")
+    rv = remote.make_vec(server.address, "quadmanip/PickPlace-v0", **kw)
+    lv = gym.make_vec("quadmanip/PickPlace-v0", vectorization_mode="vector_entry_point", **kw)
+    ro, _ = rv.reset(seed=21)
+    lo, _ = lv.reset(seed=21)
+    assert ro.tobytes() == lo.tobytes()
+    rng = np.random.default_rng(0)
+    for k in range(80):
+        a = rng.uniform(-1, 1, (4, 7)).astype(np.float32) if k % 2 else lv.unwrapped.reference_actions()
+        r = rv.step(a)
+        l = lv.step(a)
+        for x, y in zip(r[:4], l[:4]):
+            assert x.tobytes() == y.tobytes()
+        assert r[4].keys() == l[4].keys()
+        assert r[4]["reference_action"].tobytes() == l[4]["reference_action"].tobytes()
+    frame = rv.unwrapped.render_env(0)
+    assert frame.shape == (360, 480, 3)
+    rv.close()
+
+
+def test_remote_errors_are_typed(server, make_server):
+    rv = remote.make_vec(server.address, "Reach-v0", num_envs=2)
+    rv.reset(seed=0)
+    with pytest.raises(errors.InvalidInputError):
+        rv.step(np.zeros((2, 5), np.float32))
+    with pytest.raises(errors.InvalidInputError, match="actions"):
+        rv.step(np.full((2, 6), np.nan, np.float32))
+    with pytest.raises(errors.ConfigError, match="reach.pos_tolx"):
+        remote.make_vec(server.address, "Reach-v0", reach={"pos_tolx": 1})
+    with pytest.raises(errors.InvalidInputError, match="task"):
+        remote.make_vec(server.address, "Fly-v0")
+    # The session disappears on the server (closed elsewhere, or idle): NOT_FOUND.
+    b = rv.unwrapped._native
+    b._stub.CloseSession(remote.pb.SessionRef(session_id=b._id))
+    with pytest.raises(errors.RemoteError) as e:
+        rv.step(np.zeros((2, 6), np.float32))
+    assert e.value.code == "NOT_FOUND"
+    rv.close()
+    with pytest.raises(errors.RemoteError) as e:
+        rv.step(np.zeros((2, 6), np.float32))
+    assert e.value.code == "CANCELLED"
+    with pytest.raises(errors.RemoteError) as e:
+        remote.make_vec(server.address, "Reach-v0", num_envs=100_000)
+    assert e.value.code == "RESOURCE_EXHAUSTED"
+    secured = make_server(env={"QUADMANIP_TOKEN": "tok"})
+    with pytest.raises(errors.AuthenticationError):
+        remote.make_vec(secured.address, "Reach-v0", token="bad")
+    ok = remote.make_vec(secured.address, "Reach-v0", token="tok")
+    ok.reset(seed=1)
+    ok.close()
+
+
+def test_sb3_ppo_trains_through_the_remote_vecenv(server):
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    torch.set_num_threads(1)
+    venv = VecMonitor(remote.make_sb3_vec_env(server.address, "Reach-v0", num_envs=8, seed=0))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=256, n_epochs=2, seed=0, device="cpu")
+    model.learn(total_timesteps=1024)
+    local = quadmanip.sb3.make_vec_env("Reach-v0", num_envs=8, seed=0)
+    remote_env = remote.make_sb3_vec_env(server.address, "Reach-v0", num_envs=8, seed=0)
+    assert np.array_equal(local.reset(), remote_env.reset())
+    remote_env.close()
+    venv.close()
+
+
+LOAD_SECONDS = float(os.environ.get("QUADMANIP_LOAD_SECONDS", "30"))
+
+
+def test_32_concurrent_clients_see_no_error_and_memory_stays_flat(server):
+    deadline_warm = time.monotonic() + 0.25 * LOAD_SECONDS
+    deadline = time.monotonic() + LOAD_SECONDS
+    failures, counts = [], [0] * 32
+    samples = []
+
+    def client(i):
+        try:
+            v = remote.make_vec(server.address, "Reach-v0", num_envs=4, seed=i)
+            v.reset(seed=i)
+            while time.monotonic() < deadline:
+                v.step(v.unwrapped.reference_actions())
+                counts[i] += 1
+            v.close()
+        except Exception as e:  # noqa: BLE001 - collected and reported below
+            failures.append(repr(e))
+
+    threads = [threading.Thread(target=client, args=(i,)) for i in range(32)]
+    for t in threads:
+        t.start()
+    while time.monotonic() < deadline:
+        time.sleep(min(1.0, LOAD_SECONDS / 10))
+        samples.append((time.monotonic() >= deadline_warm, server.rss_kib()))
+    for t in threads:
+        t.join(120)
+    assert not failures, failures[:3]
+    assert min(counts) > 0
+    warm = [r for w, r in samples if w]
+    assert warm, samples
+    growth = max(warm) - warm[0]
+    assert growth < 16 * 1024, f"server RSS grew by {growth} KiB under steady load: {samples}"
+
+
+def test_sigterm_during_load_ends_cleanly(make_server):
+    srv = make_server()
+    v = remote.make_vec(srv.address, "Reach-v0", num_envs=256)
+    v.reset(seed=0)
+    stop = threading.Event()
+    results = []
+
+    def load():
+        while not stop.is_set():
+            try:
+                v.step(v.unwrapped.reference_actions())
+                results.append("ok")
+            except errors.QuadmanipError as e:
+                results.append(type(e).__name__)
+                return
+
+    t = threading.Thread(target=load)
+    t.start()
+    time.sleep(1.0)
+    srv.proc.send_signal(signal.SIGTERM)
+    code = srv.proc.wait(30)
+    stop.set()
+    t.join(30)
+    assert code == 0
+    assert results.count("ok") > 0
+    # After shutdown the client gets a typed error, not a hang or a crash.
+    assert results[-1] in ("ok", "ServerUnavailableError", "RemoteError")
