@@ -603,7 +603,13 @@ pub async fn serve(
             .max_encoding_message_size(max),
         token_interceptor(token.map(Arc::new)),
     );
-    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    // No Nagle: small step responses would otherwise wait for delayed ACKs (~40 ms).
+    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener).map(|s| {
+        s.and_then(|s| {
+            s.set_nodelay(true)?;
+            Ok(s)
+        })
+    });
     tonic::transport::Server::builder()
         .add_service(health)
         .add_service(reflection)

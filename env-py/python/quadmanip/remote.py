@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 from typing import Any
 
 import grpc
@@ -68,6 +69,7 @@ class RemoteBatch:
         config_json: str = "{}",
         token: str | None = None,
         timeout: float | None = 60.0,
+        streaming: bool = False,
     ) -> None:
         opts = [
             ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
@@ -112,6 +114,13 @@ class RemoteBatch:
         self._ref = np.zeros((self.num_envs, self.act_dim), np.float32)
         self._last: pb.StepResponse | None = None
         self._closed = False
+        # Streaming: one bidirectional StreamStep call carries every step (no per-call
+        # set-up); the server closes the session when the stream ends.
+        self._requests: queue.Queue | None = None
+        self._responses = None
+        if streaming:
+            self._requests = queue.Queue()
+            self._responses = self._stub.StreamStep(iter(self._requests.get, None), metadata=self._md)
 
     def _call(self, fn, req):
         if getattr(self, "_closed", False):
@@ -139,7 +148,17 @@ class RemoteBatch:
         return self._obs.copy()
 
     def step(self, actions: np.ndarray):
-        r = self._call(self._stub.Step, pb.StepRequest(session_id=self._id, actions=_tensor(actions)))
+        req = pb.StepRequest(session_id=self._id, actions=_tensor(actions))
+        if self._requests is not None:
+            if self._closed:
+                raise errors.RemoteError("this remote env is closed", "CANCELLED")
+            self._requests.put(req)
+            try:
+                r = next(self._responses)
+            except grpc.RpcError as e:
+                _raise(e)
+        else:
+            r = self._call(self._stub.Step, req)
         self._last = r
         self._obs = _array(r.obs)
         self._ref = _array(r.reference_action)
@@ -190,6 +209,8 @@ class RemoteBatch:
         if self._closed:
             return
         self._closed = True
+        if self._requests is not None:
+            self._requests.put(None)  # ends the stream, which closes the session
         try:
             self._stub.CloseSession(pb.SessionRef(session_id=self._id), metadata=self._md, timeout=5.0)
         except grpc.RpcError:
@@ -212,10 +233,15 @@ def make_vec(
     seed: int = 0,
     token: str | None = None,
     render_mode: str | None = None,
+    streaming: bool = False,
     **config: Any,
 ) -> QuadmanipVectorEnv:
-    """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``)."""
-    backend = RemoteBatch(address, _task_id(env_id), action_mode, num_envs, seed, autoreset_mode, _config_json(config), token)
+    """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``);
+    ``streaming=True`` steps over one bidirectional stream instead of unary calls."""
+    backend = RemoteBatch(
+        address, _task_id(env_id), action_mode, num_envs, seed, autoreset_mode, _config_json(config), token,
+        streaming=streaming,
+    )
     return QuadmanipVectorEnv(
         task=env_id, num_envs=num_envs, action_mode=action_mode, autoreset_mode=autoreset_mode,
         render_mode=render_mode, _backend=backend,
