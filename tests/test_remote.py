@@ -146,3 +146,23 @@ def test_sigterm_during_load_ends_cleanly(make_server):
     assert results.count("ok") > 0
     # After shutdown the client gets a typed error, not a hang or a crash.
     assert results[-1] in ("ok", "ServerUnavailableError", "RemoteError")
+
+
+def test_tls_and_token_together(make_server, tmp_path):
+    import subprocess
+
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=localhost",
+         "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost", "-keyout", str(key), "-out", str(cert)],
+        check=True, capture_output=True,
+    )
+    srv = make_server("--tls-cert", str(cert), "--tls-key", str(key), env={"QUADMANIP_TOKEN": "t"})
+    v = remote.make_vec(srv.address, "Reach-v0", num_envs=2, token="t", root_certificates=cert.read_bytes())
+    o, _ = v.reset(seed=3)
+    local = gym.make_vec("quadmanip/Reach-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    assert o.tobytes() == local.reset(seed=3)[0].tobytes()
+    v.close()
+    # A plaintext client cannot talk to the TLS server.
+    with pytest.raises(errors.RemoteError):
+        remote.make_vec(srv.address, "Reach-v0", token="t")

@@ -570,11 +570,22 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// Serves on `listener` until `shutdown` resolves (in-flight calls finish first).
+/// A PEM certificate chain and private key for TLS.
+#[derive(Debug, Clone)]
+pub struct TlsIdentity {
+    /// Certificate chain (PEM).
+    pub cert_pem: Vec<u8>,
+    /// Private key (PEM).
+    pub key_pem: Vec<u8>,
+}
+
+/// Serves on `listener` until `shutdown` resolves (in-flight calls finish first); with
+/// `tls`, only TLS connections are accepted.
 pub async fn serve(
     listener: tokio::net::TcpListener,
     limits: Limits,
     token: Option<String>,
+    tls: Option<TlsIdentity>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let server = EnvServer::new(limits.clone());
@@ -610,7 +621,13 @@ pub async fn serve(
             Ok(s)
         })
     });
-    tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(id) = tls {
+        let identity = tonic::transport::Identity::from_pem(id.cert_pem, id.key_pem);
+        builder =
+            builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))?;
+    }
+    builder
         .add_service(health)
         .add_service(reflection)
         .add_service(env)

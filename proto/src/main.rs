@@ -33,6 +33,12 @@ struct Args {
     /// File whose first line is the bearer token clients must send; QUADMANIP_TOKEN also works.
     #[arg(long)]
     token_file: Option<PathBuf>,
+    /// TLS certificate chain (PEM); with --tls-key, serve TLS only.
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM).
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
 }
 
 async fn shutdown_signal() {
@@ -86,6 +92,18 @@ fn main() -> ExitCode {
         eprintln!("quadmanip-server: --idle-timeout must be > 0");
         return ExitCode::from(2);
     }
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(c), Some(k)) => match (std::fs::read(c), std::fs::read(k)) {
+            (Ok(cert_pem), Ok(key_pem)) => {
+                Some(quadmanip_server::TlsIdentity { cert_pem, key_pem })
+            }
+            (Err(e), _) | (_, Err(e)) => {
+                eprintln!("quadmanip-server: cannot read the TLS certificate or key: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        _ => None,
+    };
     let limits = Limits {
         max_sessions: args.max_sessions,
         max_envs_per_session: args.max_envs,
@@ -116,8 +134,8 @@ fn main() -> ExitCode {
             .unwrap_or_default();
         // The first stdout line tells scripts and tests where the server listens.
         println!("listening on {local}");
-        tracing::info!(addr = %local, auth = token.is_some(), "quadmanip-server ready");
-        match serve(listener, limits, token, shutdown_signal()).await {
+        tracing::info!(addr = %local, auth = token.is_some(), tls = tls.is_some(), "quadmanip-server ready");
+        match serve(listener, limits, token, tls, shutdown_signal()).await {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("quadmanip-server: {e}");

@@ -40,7 +40,7 @@ async fn start(limits: Limits, token: Option<&str>) -> Running {
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let token = token.map(str::to_string);
     let handle = tokio::spawn(async move {
-        serve(listener, limits, token, async {
+        serve(listener, limits, token, None, async {
             let _ = rx.await;
         })
         .await

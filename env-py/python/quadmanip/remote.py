@@ -70,12 +70,17 @@ class RemoteBatch:
         token: str | None = None,
         timeout: float | None = 60.0,
         streaming: bool = False,
+        root_certificates: bytes | None = None,
     ) -> None:
         opts = [
             ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
             ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
         ]
-        self._channel = grpc.insecure_channel(address, options=opts)
+        if root_certificates is not None:
+            creds = grpc.ssl_channel_credentials(root_certificates=root_certificates)
+            self._channel = grpc.secure_channel(address, creds, options=opts)
+        else:
+            self._channel = grpc.insecure_channel(address, options=opts)
         self._stub = pb_grpc.EnvServiceStub(self._channel)
         token = token if token is not None else os.environ.get("QUADMANIP_TOKEN")
         self._md = (("authorization", f"Bearer {token}"),) if token else ()
@@ -234,13 +239,14 @@ def make_vec(
     token: str | None = None,
     render_mode: str | None = None,
     streaming: bool = False,
+    root_certificates: bytes | None = None,
     **config: Any,
 ) -> QuadmanipVectorEnv:
     """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``);
     ``streaming=True`` steps over one bidirectional stream instead of unary calls."""
     backend = RemoteBatch(
         address, _task_id(env_id), action_mode, num_envs, seed, autoreset_mode, _config_json(config), token,
-        streaming=streaming,
+        streaming=streaming, root_certificates=root_certificates,
     )
     return QuadmanipVectorEnv(
         task=env_id, num_envs=num_envs, action_mode=action_mode, autoreset_mode=autoreset_mode,
@@ -256,10 +262,14 @@ def make_sb3_vec_env(
     seed: int = 0,
     token: str | None = None,
     render_mode: str | None = None,
+    root_certificates: bytes | None = None,
     **config: Any,
 ) -> QuadmanipSB3VecEnv:
     """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`)."""
-    backend = RemoteBatch(address, _task_id(env_id), action_mode, num_envs, seed, "same_step", _config_json(config), token)
+    backend = RemoteBatch(
+        address, _task_id(env_id), action_mode, num_envs, seed, "same_step", _config_json(config), token,
+        root_certificates=root_certificates,
+    )
     return QuadmanipSB3VecEnv(task=env_id, num_envs=num_envs, action_mode=action_mode, seed=seed, render_mode=render_mode, _backend=backend)
 
 
