@@ -655,6 +655,20 @@ pub enum Termination {
 }
 
 impl Termination {
+    /// Wire code of an optional reason (bindings and the gRPC protocol): −1 none, 0 success,
+    /// 1 crash, 2 tilt, 3 out_of_bounds, 4 diverged, 5 dropped.
+    pub fn code_of(t: Option<Termination>) -> i8 {
+        match t {
+            None => -1,
+            Some(Termination::Success) => 0,
+            Some(Termination::Crash) => 1,
+            Some(Termination::Tilt) => 2,
+            Some(Termination::OutOfBounds) => 3,
+            Some(Termination::Diverged) => 4,
+            Some(Termination::Dropped) => 5,
+        }
+    }
+
     /// Snake-case name.
     pub fn name(&self) -> &'static str {
         match self {
@@ -687,6 +701,34 @@ pub struct EpisodeStats {
     pub effort_rms: f64,
     /// Total variation of the applied inputs per second (chattering).
     pub chattering: f64,
+}
+
+impl EpisodeStats {
+    /// Names of [`EpisodeStats::to_array`]'s entries.
+    pub const FIELDS: [&'static str; 8] = [
+        "return",
+        "length",
+        "success",
+        "final_pos_err",
+        "final_ori_err",
+        "settling_time",
+        "effort_rms",
+        "chattering",
+    ];
+
+    /// The statistics as a flat row (see [`EpisodeStats::FIELDS`]).
+    pub fn to_array(&self) -> [f64; 8] {
+        [
+            self.ret,
+            self.length as f64,
+            f64::from(u8::from(self.success)),
+            self.final_pos_err,
+            self.final_ori_err,
+            self.settling_time,
+            self.effort_rms,
+            self.chattering,
+        ]
+    }
 }
 
 /// What one agent step produced besides observation and reward.

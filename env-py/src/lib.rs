@@ -97,18 +97,6 @@ fn mat2<'py, T: numpy::Element>(
         .map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-fn termination_code(t: Option<Termination>) -> i8 {
-    match t {
-        None => -1,
-        Some(Termination::Success) => 0,
-        Some(Termination::Crash) => 1,
-        Some(Termination::Tilt) => 2,
-        Some(Termination::OutOfBounds) => 3,
-        Some(Termination::Diverged) => 4,
-        Some(Termination::Dropped) => 5,
-    }
-}
-
 /// A batch of QMS environments stepped in Rust.
 #[pyclass(module = "quadmanip._native", name = "VecEnv")]
 struct PyVecEnv {
@@ -297,7 +285,7 @@ impl PyVecEnv {
         vec1(
             py,
             (0..self.batch.len())
-                .map(|i| termination_code(self.batch.info(i).and_then(|x| x.termination)))
+                .map(|i| Termination::code_of(self.batch.info(i).and_then(|x| x.termination)))
                 .collect(),
         )
     }
@@ -328,16 +316,7 @@ impl PyVecEnv {
         let mut v = Vec::with_capacity(n * 8);
         for i in 0..n {
             match self.batch.info(i).and_then(|x| x.episode) {
-                Some(e) => v.extend_from_slice(&[
-                    e.ret,
-                    e.length as f64,
-                    f64::from(u8::from(e.success)),
-                    e.final_pos_err,
-                    e.final_ori_err,
-                    e.settling_time,
-                    e.effort_rms,
-                    e.chattering,
-                ]),
+                Some(e) => v.extend_from_slice(&e.to_array()),
                 None => v.extend_from_slice(&[f64::NAN; 8]),
             }
         }

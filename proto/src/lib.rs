@@ -163,18 +163,6 @@ pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Ve
         .collect())
 }
 
-fn code(t: Option<Termination>) -> i8 {
-    match t {
-        None => -1,
-        Some(Termination::Success) => 0,
-        Some(Termination::Crash) => 1,
-        Some(Termination::Tilt) => 2,
-        Some(Termination::OutOfBounds) => 3,
-        Some(Termination::Diverged) => 4,
-        Some(Termination::Dropped) => 5,
-    }
-}
-
 fn autoreset_name(a: AutoReset) -> &'static str {
     match a {
         AutoReset::NextStep => "next_step",
@@ -223,16 +211,7 @@ pub fn step_response(b: &Batch) -> StepResponse {
         let x = info(i);
         terms.extend_from_slice(&x.reward_terms);
         match x.episode {
-            Some(e) => stats.extend_from_slice(&[
-                e.ret,
-                e.length as f64,
-                f64::from(u8::from(e.success)),
-                e.final_pos_err,
-                e.final_ori_err,
-                e.settling_time,
-                e.effort_rms,
-                e.chattering,
-            ]),
+            Some(e) => stats.extend_from_slice(&e.to_array()),
             None => stats.extend_from_slice(&[f64::NAN; 8]),
         }
     }
@@ -251,7 +230,7 @@ pub fn step_response(b: &Batch) -> StepResponse {
         reward_terms: Some(tensor_f64(&[n, 8], &terms)),
         termination_codes: Some(tensor_i8(
             &(0..n)
-                .map(|i| code(info(i).termination))
+                .map(|i| Termination::code_of(info(i).termination))
                 .collect::<Vec<_>>(),
         )),
         success: Some(tensor_bool(
