@@ -166,3 +166,41 @@ def test_tls_and_token_together(make_server, tmp_path):
     # A plaintext client cannot talk to the TLS server.
     with pytest.raises(errors.RemoteError):
         remote.make_vec(srv.address, "Reach-v0", token="t")
+
+
+def test_a_client_killed_mid_stream_frees_its_session(server):
+    import subprocess
+    import sys
+
+    import grpc
+
+    child = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, numpy as np\n"
+            "from quadmanip import remote\n"
+            f"v = remote.make_vec({server.address!r}, 'Reach-v0', num_envs=2, streaming=True)\n"
+            "v.reset(seed=0)\n"
+            "print(v.unwrapped._native._id, flush=True)\n"
+            "while True:\n"
+            "    v.step(np.zeros((2, 6), np.float32))\n",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    session = child.stdout.readline().strip()
+    assert session
+    time.sleep(0.5)
+    child.send_signal(signal.SIGKILL)
+    child.wait(10)
+    stub = remote.pb_grpc.EnvServiceStub(grpc.insecure_channel(server.address))
+    for _ in range(100):
+        try:
+            stub.GetSpec(remote.pb.SessionRef(session_id=session), timeout=2)
+        except grpc.RpcError as e:
+            assert e.code() == grpc.StatusCode.NOT_FOUND
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("the killed client's session is still open")
