@@ -659,6 +659,12 @@ fn task_ids() -> Vec<&'static str> {
     TaskKind::ALL.iter().map(|t| t.id()).collect()
 }
 
+/// Names of the columns of `VecEnv.episode_stats()`.
+#[pyfunction]
+fn episode_fields() -> Vec<&'static str> {
+    quadmanip_core::env::EpisodeStats::FIELDS.to_vec()
+}
+
 /// Action modes known to the core.
 #[pyfunction]
 fn action_modes() -> Vec<&'static str> {
@@ -701,6 +707,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;
     m.add_function(wrap_pyfunction!(action_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(episode_fields, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -19,18 +19,10 @@ from gymnasium.vector import AutoresetMode
 
 from . import errors
 from ._native import VecEnv as _NativeVecEnv
+from ._native import episode_fields
 
 TERMINATION_REASONS = ("success", "crash", "tilt", "out_of_bounds", "diverged", "dropped")
-EPISODE_FIELDS = (
-    "return",
-    "length",
-    "success",
-    "final_pos_err",
-    "final_ori_err",
-    "settling_time",
-    "effort_rms",
-    "chattering",
-)
+EPISODE_FIELDS = tuple(episode_fields())  # column names of episode_stats(), from the core
 
 
 def _task_id(task: str) -> str:
