@@ -20,7 +20,9 @@ import statistics
 import time
 import xml.etree.ElementTree as ET
 
+# One-thread measurements: keep BLAS worker threads from spinning on the other core.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402

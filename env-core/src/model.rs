@@ -21,7 +21,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::spatial::{Inertia, rot_x, rot_z};
+use crate::spatial::{AxialInertia, Inertia, rot_x, rot_z};
 
 /// Standard gravity used by the presets (m/s²).
 pub const G0: f64 = 9.81;
@@ -411,6 +411,9 @@ pub struct Model {
     pub p_j1_j2: Vector3<f64>,
     /// Rotor positions in {B}.
     pub rotor_pos: [Vector3<f64>; 4],
+    /// `inertia_link1`, `inertia_link2` and `payload_unit` in [`AxialInertia`] form (DH links
+    /// have their CoM on x and principal axes along the frame), for the RNEA's body forces.
+    axial: [AxialInertia; 3],
 }
 
 impl Model {
@@ -433,11 +436,27 @@ impl Model {
         };
         let a = &config.arm;
         let d = config.rotors.arm_length;
+        let (l1, l2) = (link(&config.link1), link(&config.link2));
+        let payload_unit = Inertia::point(1.0, Vector3::new(a.l2, 0.0, 0.0));
+        let axial = |name: &str, i: &Inertia| {
+            AxialInertia::from_inertia(i).ok_or_else(|| {
+                Error::config(
+                    name,
+                    "inertia is not diagonal with its CoM on the link x axis",
+                )
+            })
+        };
+        let axial = [
+            axial("link1", &l1)?,
+            axial("link2", &l2)?,
+            axial("arm.l2", &payload_unit)?,
+        ];
         Ok(Self {
             inertia_base: base,
-            inertia_link1: link(&config.link1),
-            inertia_link2: link(&config.link2),
-            payload_unit: Inertia::point(1.0, Vector3::new(a.l2, 0.0, 0.0)),
+            inertia_link1: l1,
+            inertia_link2: l2,
+            payload_unit,
+            axial,
             r_b_j1: rot_z(-FRAC_PI_2) * rot_x(-FRAC_PI_2),
             p_b_j1: Vector3::new(0.0, 0.0, -a.l0),
             r_j1_j2: rot_x(FRAC_PI_2),
@@ -528,6 +547,18 @@ impl Model {
         );
         let _ = writeln!(s, "</robot>");
         s
+    }
+
+    /// Link 2 inertia in {J2} with `payload_kg` held at the end-effector, axial form.
+    #[inline]
+    pub fn link2_with_payload_axial(&self, payload_kg: f64) -> AxialInertia {
+        self.axial[1].add_scaled(payload_kg, &self.axial[2])
+    }
+
+    /// Link 1's inertia in {J1}, axial form.
+    #[inline]
+    pub fn link1_axial(&self) -> &AxialInertia {
+        &self.axial[0]
     }
 
     /// Link 2 inertia in {J2} with `payload_kg` held at the end-effector.

@@ -39,6 +39,73 @@ pub struct Inertia {
     pub rot: Matrix3<f64>,
 }
 
+/// Spatial inertia of a body whose centre of mass lies on its frame's x axis and whose
+/// rotational inertia about the frame origin is diagonal: the DH links of the arm (and the
+/// payload point mass at the end-effector). `I·m` costs a third of the general product.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxialInertia {
+    /// Mass m (kg).
+    pub mass: f64,
+    /// First moment along x, `m·c_x` (kg·m).
+    pub hx: f64,
+    /// Diagonal of the rotational inertia about the frame origin (kg·m²).
+    pub diag: Vector3<f64>,
+}
+
+impl AxialInertia {
+    /// `None` unless `i` has this shape exactly (zero off-diagonals, `h` on x).
+    pub fn from_inertia(i: &Inertia) -> Option<Self> {
+        let r = &i.rot;
+        let off = [
+            r[(0, 1)],
+            r[(0, 2)],
+            r[(1, 0)],
+            r[(1, 2)],
+            r[(2, 0)],
+            r[(2, 1)],
+        ];
+        (i.h.y == 0.0 && i.h.z == 0.0 && off.iter().all(|v| *v == 0.0)).then(|| Self {
+            mass: i.mass,
+            hx: i.h.x,
+            diag: r.diagonal(),
+        })
+    }
+    /// The general form.
+    pub fn to_inertia(&self) -> Inertia {
+        Inertia {
+            mass: self.mass,
+            h: Vector3::new(self.hx, 0.0, 0.0),
+            rot: Matrix3::from_diagonal(&self.diag),
+        }
+    }
+    /// `self + k·other`.
+    #[inline]
+    pub fn add_scaled(&self, k: f64, other: &AxialInertia) -> Self {
+        Self {
+            mass: self.mass + k * other.mass,
+            hx: self.hx + k * other.hx,
+            diag: self.diag + k * other.diag,
+        }
+    }
+    /// `I · m` (as [`Inertia::mul_motion`]).
+    #[inline]
+    pub fn mul_motion(&self, m: &Motion) -> Force {
+        let hx = self.hx;
+        Force {
+            ang: Vector3::new(
+                self.diag.x * m.ang.x,
+                self.diag.y * m.ang.y - hx * m.lin.z,
+                self.diag.z * m.ang.z + hx * m.lin.y,
+            ),
+            lin: Vector3::new(
+                self.mass * m.lin.x,
+                self.mass * m.lin.y + hx * m.ang.z,
+                self.mass * m.lin.z - hx * m.ang.y,
+            ),
+        }
+    }
+}
+
 /// Coordinate transform from a parent frame to a child frame (see module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transform {
@@ -207,20 +274,43 @@ impl Transform {
     /// `I_P = Eᵀ I E + m(|r|²·1 − r rᵀ) + 2(r·h')·1 − r h'ᵀ − h' rᵀ`.
     #[inline]
     pub fn inv_apply_inertia(&self, i: &Inertia) -> Inertia {
-        let et = self.rot.transpose();
-        let h = et * i.h;
+        self.inv_apply_inertia_parts(i.mass, &i.h, &(i.rot * self.rot))
+    }
+
+    /// [`Self::inv_apply_inertia`] for an [`AxialInertia`] (`I E` is a row scaling).
+    #[inline]
+    pub fn inv_apply_axial(&self, i: &AxialInertia) -> Inertia {
+        let mut t = self.rot;
+        for k in 0..3 {
+            for j in 0..3 {
+                t[(k, j)] *= i.diag[k];
+            }
+        }
+        self.inv_apply_inertia_parts(i.mass, &Vector3::new(i.hx, 0.0, 0.0), &t)
+    }
+
+    /// The congruence given `t = I·E` (symmetric `I`): only the upper triangle of `Eᵀ t`.
+    #[inline]
+    fn inv_apply_inertia_parts(&self, m: f64, h_child: &Vector3<f64>, t: &Matrix3<f64>) -> Inertia {
+        let e = &self.rot;
+        let h = e.tr_mul(h_child);
         let r = &self.pos;
-        let m = i.mass;
+        let col = |x: &Matrix3<f64>, k: usize| Vector3::new(x[(0, k)], x[(1, k)], x[(2, k)]);
+        let (e0, e1, e2) = (col(e, 0), col(e, 1), col(e, 2));
+        let (t0, t1, t2) = (col(t, 0), col(t, 1), col(t, 2));
         let diag = m * r.norm_squared() + 2.0 * r.dot(&h);
-        let mut rot =
-            et * i.rot * self.rot - m * r * r.transpose() - r * h.transpose() - h * r.transpose();
-        rot[(0, 0)] += diag;
-        rot[(1, 1)] += diag;
-        rot[(2, 2)] += diag;
+        // Off-diagonal correction −m r_a r_b − r_a h_b − h_a r_b, and the diagonal one.
+        let corr = |a: usize, b: usize| -(m * r[a] + h[a]) * r[b] - r[a] * h[b];
+        let s00 = e0.dot(&t0) + corr(0, 0) + diag;
+        let s11 = e1.dot(&t1) + corr(1, 1) + diag;
+        let s22 = e2.dot(&t2) + corr(2, 2) + diag;
+        let s01 = e0.dot(&t1) + corr(0, 1);
+        let s02 = e0.dot(&t2) + corr(0, 2);
+        let s12 = e1.dot(&t2) + corr(1, 2);
         Inertia {
             mass: m,
             h: h + m * r,
-            rot,
+            rot: Matrix3::new(s00, s01, s02, s01, s11, s12, s02, s12, s22),
         }
     }
 }

@@ -17,7 +17,7 @@ use std::sync::{Arc, Once};
 use nalgebra::{Matrix3, Vector3};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
     PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
@@ -620,22 +620,37 @@ impl PyModel {
                 return Err(input_err("dt", format!("must be in (0, 0.05], got {dt}")));
             }
             let payload = check_payload(payload_kg)?;
-            let u: Vec<f64> = inputs.as_array().iter().copied().collect();
+            let owned;
+            let u: &[f64] = match inputs.as_slice() {
+                Ok(u) => u,
+                Err(_) => {
+                    owned = inputs.as_array().iter().copied().collect::<Vec<f64>>();
+                    &owned
+                }
+            };
             if u.iter().any(|v| !v.is_finite()) {
                 return Err(input_err("inputs", "contains a non-finite value"));
             }
-            let model = self.model.clone();
             let t = shape[0];
-            let out = py.detach(move || -> Result<Vec<f64>, Error> {
-                let mut out = Vec::with_capacity((t + 1) * 17);
-                out.extend_from_slice(x0.0.as_slice());
+            // The states are written straight into the (fresh, C-contiguous) result array.
+            let result = PyArray2::<f64>::zeros(py, [t + 1, 17], false);
+            let mut rw = result.readwrite();
+            let out = rw
+                .as_slice_mut()
+                .map_err(|e| input_err("rollout", e.to_string()))?;
+            let model = &self.model;
+            py.detach(|| -> Result<(), Error> {
+                out[..17].copy_from_slice(x0.0.as_slice());
                 let mut x = x0;
-                for k in 0..t {
-                    let row = &u[6 * k..6 * k + 6];
+                for (k, (row, dst)) in u
+                    .chunks_exact(6)
+                    .zip(out[17..].chunks_exact_mut(17))
+                    .enumerate()
+                {
                     let uk = inputs_of([row[0], row[1], row[2], row[3], row[4], row[5]])
-                        .saturated(&model);
+                        .saturated(model);
                     x = dynamics::rk4_step(
-                        &model,
+                        model,
                         payload,
                         &x,
                         |_| uk,
@@ -644,11 +659,13 @@ impl PyModel {
                         true,
                     )
                     .ok_or_else(|| Error::Diverged(format!("non-finite state at step {k}")))?;
-                    out.extend_from_slice(x.0.as_slice());
+                    dst.copy_from_slice(x.0.as_slice());
                 }
-                Ok(out)
-            });
-            mat2(py, out.map_err(py_err)?, t + 1, 17)
+                Ok(())
+            })
+            .map_err(py_err)?;
+            drop(rw);
+            Ok(result)
         })
     }
 }

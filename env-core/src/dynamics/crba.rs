@@ -17,45 +17,80 @@ pub fn crba(model: &Model, payload_kg: f64, theta: [f64; 2]) -> MassMatrix {
 /// [`crba`] with the arm transforms already computed.
 #[inline]
 pub fn crba_with(model: &Model, payload_kg: f64, arm: &ArmTransforms) -> MassMatrix {
-    let ArmTransforms { x1, x2 } = arm;
-    let ic2 = model.link2_with_payload(payload_kg);
-    let ic1 = model.inertia_link1 + x2.inv_apply_inertia(&ic2);
-    let ic0 = model.inertia_base + x1.inv_apply_inertia(&ic1);
+    crba_parts(model, payload_kg, arm).to_matrix()
+}
 
-    let mut m = MassMatrix::zeros();
-    // Base block in [v; ω] order: [[m·1, −[h]×], [[h]×, I_o]].
-    let hx = skew(&ic0.h);
-    for r in 0..3 {
-        m[(r, r)] = ic0.mass;
-        for c in 0..3 {
-            m[(r, 3 + c)] = -hx[(r, c)];
-            m[(3 + r, c)] = hx[(r, c)];
-            m[(3 + r, 3 + c)] = ic0.rot[(r, c)];
+/// The non-zero blocks of `M = [[A, B], [Bᵀ, D]]`: the base block `A` is the composite
+/// inertia of the whole system about the body origin, `B`'s columns are the joint columns
+/// `Ic_j·S_j` carried to {B}, `D` is the 2×2 joint block. The forward dynamics solve works
+/// on these directly ([`super::linalg::solve_parts`]) instead of an assembled 8×8 matrix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MassParts {
+    /// Composite inertia of vehicle, arm and payload in {B}: `A = [[m·1, −[h]×], [[h]×, I_o]]`.
+    pub base: Inertia,
+    /// Columns 6 and 7 of `M` above the joint block, as body-frame forces `[n; f]`
+    /// (rows 0..3 of the column are `lin`, rows 3..6 are `ang`).
+    pub cols: [Force; 2],
+    /// `[M66, M67, M77]`.
+    pub joint: [f64; 3],
+}
+
+impl MassParts {
+    /// The assembled 8×8 matrix (ν order).
+    pub fn to_matrix(&self) -> MassMatrix {
+        let ic0 = &self.base;
+        let mut m = MassMatrix::zeros();
+        let hx = skew(&ic0.h);
+        for r in 0..3 {
+            m[(r, r)] = ic0.mass;
+            for c in 0..3 {
+                m[(r, 3 + c)] = -hx[(r, c)];
+                m[(3 + r, c)] = hx[(r, c)];
+                m[(3 + r, 3 + c)] = ic0.rot[(r, c)];
+            }
         }
+        for (k, f) in self.cols.iter().enumerate() {
+            let col = 6 + k;
+            for r in 0..3 {
+                m[(r, col)] = f.lin[r];
+                m[(col, r)] = f.lin[r];
+                m[(3 + r, col)] = f.ang[r];
+                m[(col, 3 + r)] = f.ang[r];
+            }
+        }
+        m[(6, 6)] = self.joint[0];
+        m[(6, 7)] = self.joint[1];
+        m[(7, 6)] = self.joint[1];
+        m[(7, 7)] = self.joint[2];
+        m
     }
-    // Joint columns: F = Ic_j·S_j with S_j the unit rotation about z of {Jj}.
+}
+
+/// The blocks of `M(q)` (Featherstone, Table 6.2, with the joint axes the local z).
+#[inline]
+pub fn crba_parts(model: &Model, payload_kg: f64, arm: &ArmTransforms) -> MassParts {
+    let ArmTransforms { x1, x2 } = arm;
+    let ic2 = model.link2_with_payload_axial(payload_kg);
+    let ic1 = model.inertia_link1 + x2.inv_apply_axial(&ic2);
+    let ic0 = model.inertia_base + x1.inv_apply_inertia(&ic1);
+    // F = Ic_j·S_j with S_j the unit rotation about z of {Jj}.
     let unit_z_force = |ic: &Inertia| Force {
         ang: ic.rot.column(2).into_owned(),
-        lin: -ic.h.cross(&Vector3::z()),
+        lin: Vector3::new(-ic.h.y, ic.h.x, 0.0),
     };
-    let f2 = unit_z_force(&ic2);
-    m[(7, 7)] = f2.ang.z;
+    let f2 = Force {
+        ang: Vector3::new(0.0, 0.0, ic2.diag.z),
+        lin: Vector3::new(0.0, ic2.hx, 0.0),
+    };
     let f2_in_1 = x2.inv_apply_force(&f2);
-    m[(6, 7)] = f2_in_1.ang.z;
-    m[(7, 6)] = f2_in_1.ang.z;
     let f2_in_0 = x1.inv_apply_force(&f2_in_1);
     let f1 = unit_z_force(&ic1);
-    m[(6, 6)] = f1.ang.z;
     let f1_in_0 = x1.inv_apply_force(&f1);
-    for (col, f) in [(6, f1_in_0), (7, f2_in_0)] {
-        for r in 0..3 {
-            m[(r, col)] = f.lin[r];
-            m[(col, r)] = f.lin[r];
-            m[(3 + r, col)] = f.ang[r];
-            m[(col, 3 + r)] = f.ang[r];
-        }
+    MassParts {
+        base: ic0,
+        cols: [f1_in_0, f2_in_0],
+        joint: [f1.ang.z, f2_in_1.ang.z, f2.ang.z],
     }
-    m
 }
 
 /// Jacobian `J` with `ν = J(q)·q̇_paper`, `q_paper = [X, Y, Z, φ, θ, ψ, θ1, θ2]`:

@@ -1,7 +1,8 @@
 //! Forward dynamics, the state derivative and the RK4 integrator (SPEC §3).
 //!
-//! `ν̇ = M(q)⁻¹·(τ − h(q, ν))` with M from [`crba`](super::crba) and h from
-//! [`rnea`](super::rnea) at ν̇ = 0, solved by an 8×8 Cholesky factorisation.
+//! `ν̇ = M(q)⁻¹·(τ − h(q, ν))` with M's blocks from [`crba_parts`] and h
+//! from [`bias_with`] (the RNEA at ν̇ = 0), solved through the
+//! analytic base-block inverse and a 2×2 Schur complement ([`solve_parts`]).
 //! The packed state's derivative is `ṗ = v_world`, `q̇ = ½ q ⊗ (0, ω_b)`, `θ̇`,
 //! `v̇_world = R (v̇_b + ω_b × v_b)`, `ω̇_b`, `θ̈`. RK4 uses zero-order-hold inputs over the
 //! step (or their exact value at each stage time when the caller models a motor lag) and
@@ -10,8 +11,8 @@
 use nalgebra::{Matrix3, SVector, Vector3};
 
 use super::{
-    GenVec, Inputs, NX, State, Wrench, arm_transforms, crba_with, generalized_force,
-    linalg::solve_mass_matrix, rnea_with,
+    GenVec, Inputs, NX, State, Wrench, arm_transforms, crba::crba_parts, generalized_force,
+    linalg::solve_parts, rnea::bias_with,
 };
 use crate::model::Model;
 
@@ -36,17 +37,9 @@ pub fn forward_dynamics(
     gravity: bool,
 ) -> Option<GenVec> {
     let arm = arm_transforms(model, theta);
-    let m = crba_with(model, payload_kg, &arm);
-    let h = rnea_with(
-        model,
-        payload_kg,
-        &arm,
-        rot_world_body,
-        nu,
-        &GenVec::zeros(),
-        gravity,
-    );
-    solve_mass_matrix(&m, &(tau - h))
+    let m = crba_parts(model, payload_kg, &arm);
+    let h = bias_with(model, payload_kg, &arm, rot_world_body, nu, gravity);
+    solve_parts(&m, &(tau - h))
 }
 
 /// Derivative of the packed state under (already saturated) `inputs` and `ext`.

@@ -11,7 +11,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{GenVec, MassMatrix, NV};
+use super::{GenVec, MassMatrix, NV, crba::MassParts};
+use crate::spatial::{Force, Inertia};
 
 /// `A⁻¹ y` for the base block, given `1/m`, `c` and `I_c⁻¹`.
 #[inline]
@@ -27,23 +28,51 @@ fn base_inverse_apply(
 }
 
 /// Solves `M x = b` for the floating-base mass matrix (see module docs). Returns `None` if
-/// `M` is not positive definite.
+/// `M` is not positive definite. Reads the blocks of `m` and calls [`solve_parts`].
 #[inline]
 pub fn solve_mass_matrix(m: &MassMatrix, b: &GenVec) -> Option<GenVec> {
-    let mass = m[(0, 0)];
+    let col = |j: usize| Force {
+        ang: Vector3::new(m[(3, j)], m[(4, j)], m[(5, j)]),
+        lin: Vector3::new(m[(0, j)], m[(1, j)], m[(2, j)]),
+    };
+    let parts = MassParts {
+        base: Inertia {
+            mass: m[(0, 0)],
+            // [h]× sits in rows 3..6, columns 0..3.
+            h: Vector3::new(m[(5, 1)], m[(3, 2)], m[(4, 0)]),
+            rot: m.fixed_view::<3, 3>(3, 3).into_owned(),
+        },
+        cols: [col(6), col(7)],
+        joint: [m[(6, 6)], m[(6, 7)], m[(7, 7)]],
+    };
+    solve_parts(&parts, b)
+}
+
+/// Solves `M x = b` with `M` given by its blocks (see module docs). Returns `None` if `M` is
+/// not positive definite.
+#[inline]
+pub fn solve_parts(p: &MassParts, b: &GenVec) -> Option<GenVec> {
+    let mass = p.base.mass;
     if !(mass > 0.0 && mass.is_finite()) {
         return None;
     }
     let inv_m = 1.0 / mass;
-    // [h]× sits in rows 3..6, columns 0..3.
-    let h = Vector3::new(m[(5, 1)], m[(3, 2)], m[(4, 0)]);
+    let h = p.base.h;
     let c = h * inv_m;
-    let i_o = m.fixed_view::<3, 3>(3, 3).into_owned();
-    let cx = crate::spatial::skew(&c);
-    let i_c = i_o + mass * cx * cx;
+    // I_c = I_o + m [c]×[c]× = I_o + c hᵀ − (c·h)·1.
+    let ch = c.dot(&h);
+    let i_o = &p.base.rot;
+    let (a, bb, cc) = (
+        i_o[(0, 0)] + c.x * h.x - ch,
+        i_o[(0, 1)] + c.x * h.y,
+        i_o[(0, 2)] + c.x * h.z,
+    );
+    let (d, e, f) = (
+        i_o[(1, 1)] + c.y * h.y - ch,
+        i_o[(1, 2)] + c.y * h.z,
+        i_o[(2, 2)] + c.z * h.z - ch,
+    );
     // Symmetric 3×3 inverse by cofactors; I_c is SPD iff its leading minors are positive.
-    let (a, bb, cc) = (i_c[(0, 0)], i_c[(0, 1)], i_c[(0, 2)]);
-    let (d, e, f) = (i_c[(1, 1)], i_c[(1, 2)], i_c[(2, 2)]);
     let c00 = d * f - e * e;
     let c01 = cc * e - bb * f;
     let c02 = bb * e - cc * d;
@@ -57,28 +86,17 @@ pub fn solve_mass_matrix(m: &MassMatrix, b: &GenVec) -> Option<GenVec> {
     let c22 = a * d - bb * bb;
     let ic_inv = Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * inv_det;
 
-    let split = |v: &GenVec| {
-        (
-            Vector3::new(v[0], v[1], v[2]),
-            Vector3::new(v[3], v[4], v[5]),
-        )
-    };
-    let col = |j: usize| {
-        (
-            Vector3::new(m[(0, j)], m[(1, j)], m[(2, j)]),
-            Vector3::new(m[(3, j)], m[(4, j)], m[(5, j)]),
-        )
-    };
-    let (bf, bn) = split(b);
-    let (b6f, b6n) = col(6);
-    let (b7f, b7n) = col(7);
+    let bf = Vector3::new(b[0], b[1], b[2]);
+    let bn = Vector3::new(b[3], b[4], b[5]);
+    let [Force { ang: b6n, lin: b6f }, Force { ang: b7n, lin: b7f }] = p.cols;
     let (yf, yn) = base_inverse_apply(inv_m, &c, &ic_inv, &bf, &bn);
     let (u6f, u6n) = base_inverse_apply(inv_m, &c, &ic_inv, &b6f, &b6n);
     let (u7f, u7n) = base_inverse_apply(inv_m, &c, &ic_inv, &b7f, &b7n);
     // Schur complement S = D − Bᵀ A⁻¹ B and right-hand side r = b_j − Bᵀ A⁻¹ b_b.
-    let s00 = m[(6, 6)] - b6f.dot(&u6f) - b6n.dot(&u6n);
-    let s01 = m[(6, 7)] - b6f.dot(&u7f) - b6n.dot(&u7n);
-    let s11 = m[(7, 7)] - b7f.dot(&u7f) - b7n.dot(&u7n);
+    let [m66, m67, m77] = p.joint;
+    let s00 = m66 - b6f.dot(&u6f) - b6n.dot(&u6n);
+    let s01 = m67 - b6f.dot(&u7f) - b6n.dot(&u7n);
+    let s11 = m77 - b7f.dot(&u7f) - b7n.dot(&u7n);
     let r0 = b[6] - b6f.dot(&yf) - b6n.dot(&yn);
     let r1 = b[7] - b7f.dot(&yf) - b7n.dot(&yn);
     let sdet = s00 * s11 - s01 * s01;

@@ -25,9 +25,9 @@ use nalgebra::{Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector2, V
 
 use crate::kinematics::{Pose, euler_zyx};
 use crate::model::Model;
-use crate::spatial::{Force, Transform, rot_z};
+use crate::spatial::{Force, Transform};
 
-pub use crba::{bias_forces_paper, crba, crba_with, mass_matrix_paper};
+pub use crba::{MassParts, bias_forces_paper, crba, crba_parts, crba_with, mass_matrix_paper};
 pub use energy::{kinetic_energy_bodies, mechanical_energy, momentum_world};
 pub use forward::{Derivative, forward_dynamics, rk4_step, state_derivative};
 pub use rnea::{rnea, rnea_with};
@@ -246,10 +246,12 @@ pub fn generalized_force(
     inputs: &Inputs,
     ext: &Wrench,
 ) -> GenVec {
-    let w = rotor_wrench(model, &inputs.rotor);
-    let rt = rot_world_body.transpose();
-    let f = w.lin + rt * ext.force_world;
-    let n = w.ang + rt * ext.torque_world;
+    let mut w = rotor_wrench(model, &inputs.rotor);
+    if *ext != Wrench::default() {
+        w.lin += rot_world_body.tr_mul(&ext.force_world);
+        w.ang += rot_world_body.tr_mul(&ext.torque_world);
+    }
+    let (f, n) = (w.lin, w.ang);
     let j = &model.config.joints;
     let stop = |q: f64, qd: f64, r: [f64; 2]| -> f64 {
         if q < r[0] {
@@ -279,7 +281,70 @@ pub struct ArmTransforms {
 #[inline]
 pub fn arm_transforms(model: &Model, theta: [f64; 2]) -> ArmTransforms {
     ArmTransforms {
-        x1: Transform::from_pose(model.r_b_j1 * rot_z(theta[0]), model.p_b_j1),
-        x2: Transform::from_pose(model.r_j1_j2 * rot_z(theta[1]), model.p_j1_j2),
+        x1: joint_transform(&model.r_b_j1, &model.p_b_j1, theta[0]),
+        x2: joint_transform(&model.r_j1_j2, &model.p_j1_j2, theta[1]),
+    }
+}
+
+/// Transform to a child frame whose axes are `fixed · R_z(angle)` at origin `pos`:
+/// `E = R_z(angle)ᵀ · fixedᵀ`, written out (the rotation only mixes two rows).
+#[inline]
+fn joint_transform(fixed: &Matrix3<f64>, pos: &Vector3<f64>, angle: f64) -> Transform {
+    let (s, c) = angle.sin_cos();
+    // Rows of fixedᵀ are the columns of `fixed`.
+    let g = |k: usize| Vector3::new(fixed[(0, k)], fixed[(1, k)], fixed[(2, k)]);
+    let (g0, g1, g2) = (g(0), g(1), g(2));
+    let r0 = c * g0 + s * g1;
+    let r1 = c * g1 - s * g0;
+    Transform {
+        rot: Matrix3::new(r0.x, r0.y, r0.z, r1.x, r1.y, r1.z, g2.x, g2.y, g2.z),
+        pos: *pos,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spatial::{Inertia, rot_x, rot_z};
+
+    #[test]
+    fn joint_transform_equals_the_composed_pose() {
+        let fixed = rot_z(0.4) * rot_x(-1.3);
+        let p = Vector3::new(0.1, -0.2, 0.05);
+        for a in [-2.5, -0.3, 0.0, 1.1, 3.0] {
+            let fast = joint_transform(&fixed, &p, a);
+            let slow = Transform::from_pose(fixed * rot_z(a), p);
+            assert!((fast.rot - slow.rot).abs().max() < 1e-15, "{a}");
+            assert_eq!(fast.pos, slow.pos);
+        }
+    }
+
+    #[test]
+    fn symmetric_inertia_transform_equals_the_full_congruence() {
+        let t = joint_transform(
+            &(rot_x(0.7) * rot_z(-0.2)),
+            &Vector3::new(0.3, 0.1, -0.4),
+            0.9,
+        );
+        let i = Inertia::from_com(
+            0.8,
+            Vector3::new(0.05, -0.02, 0.01),
+            Matrix3::new(
+                0.02, 0.001, -0.002, 0.001, 0.03, 0.0005, -0.002, 0.0005, 0.025,
+            ),
+        );
+        let fast = t.inv_apply_inertia(&i);
+        // Full Xᵀ I X via the point-mass-free formula with dense products.
+        let et = t.rot.transpose();
+        let h = et * i.h;
+        let r = t.pos;
+        let m = i.mass;
+        let mut rot =
+            et * i.rot * t.rot - m * r * r.transpose() - r * h.transpose() - h * r.transpose();
+        let d = m * r.norm_squared() + 2.0 * r.dot(&h);
+        rot += Matrix3::identity() * d;
+        assert!((fast.rot - rot).abs().max() < 1e-15);
+        assert!((fast.h - (h + m * r)).abs().max() < 1e-16);
+        assert_eq!(fast.rot, fast.rot.transpose());
     }
 }

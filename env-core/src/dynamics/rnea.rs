@@ -85,15 +85,87 @@ pub fn rnea_with(
     let a2 = x2.apply_motion(&a1) + joint_motion(nu_dot[7]) + v2.cross_motion(&s2);
 
     let i0 = &model.inertia_base;
-    let i1 = &model.inertia_link1;
-    let i2 = model.link2_with_payload(payload_kg);
-    let body_force = |i: &crate::spatial::Inertia, v: &Motion, a: &Motion| -> Force {
-        i.mul_motion(a) + v.cross_force(&i.mul_motion(v))
-    };
-    let f2 = body_force(&i2, &v2, &a2);
-    let f1 = body_force(i1, &v1, &a1) + x2.inv_apply_force(&f2);
-    let f0 = body_force(i0, &v0, &a0) + x1.inv_apply_force(&f1);
+    let i1 = model.link1_axial();
+    let i2 = model.link2_with_payload_axial(payload_kg);
+    let f2 = i2.mul_motion(&a2) + v2.cross_force(&i2.mul_motion(&v2));
+    let f1 = i1.mul_motion(&a1) + v1.cross_force(&i1.mul_motion(&v1)) + x2.inv_apply_force(&f2);
+    let f0 = i0.mul_motion(&a0) + v0.cross_force(&i0.mul_motion(&v0)) + x1.inv_apply_force(&f1);
     GenVec::from([
         f0.lin.x, f0.lin.y, f0.lin.z, f0.ang.x, f0.ang.y, f0.ang.z, f1.ang.z, f2.ang.z,
     ])
+}
+
+/// The bias `h(q, ν) = C(q,ν)ν + G(q)`: [`rnea_with`] at `ν̇ = 0`, with the terms that vanish
+/// there left out (the base has no angular acceleration, the joints none at all).
+#[inline]
+pub fn bias_with(
+    model: &Model,
+    payload_kg: f64,
+    arm: &ArmTransforms,
+    rot_world_body: &Matrix3<f64>,
+    nu: &GenVec,
+    gravity: bool,
+) -> GenVec {
+    let ArmTransforms { x1, x2 } = arm;
+    let g = if gravity { model.config.gravity } else { 0.0 };
+    // Rᵀ·(0, 0, g) is g times the third row of R.
+    let a_g_body = g * Vector3::new(
+        rot_world_body[(2, 0)],
+        rot_world_body[(2, 1)],
+        rot_world_body[(2, 2)],
+    );
+
+    let v0 = Motion::new(
+        Vector3::new(nu[3], nu[4], nu[5]),
+        Vector3::new(nu[0], nu[1], nu[2]),
+    );
+    let s1 = joint_motion(nu[6]);
+    let v1 = x1.apply_motion(&v0) + s1;
+    // x1·(0, a_g) = (0, E1 a_g).
+    let a1 = Motion::new(Vector3::zeros(), x1.rot * a_g_body) + v1.cross_motion(&s1);
+    let s2 = joint_motion(nu[7]);
+    let v2 = x2.apply_motion(&v1) + s2;
+    let a2 = x2.apply_motion(&a1) + v2.cross_motion(&s2);
+
+    let i0 = &model.inertia_base;
+    let i1 = model.link1_axial();
+    let i2 = model.link2_with_payload_axial(payload_kg);
+    let f2 = i2.mul_motion(&a2) + v2.cross_force(&i2.mul_motion(&v2));
+    let f1 = i1.mul_motion(&a1) + v1.cross_force(&i1.mul_motion(&v1)) + x2.inv_apply_force(&f2);
+    // I0·(0, a_g) = (h × a_g, m a_g).
+    let i0_a0 = Force {
+        ang: i0.h.cross(&a_g_body),
+        lin: i0.mass * a_g_body,
+    };
+    let f0 = i0_a0 + v0.cross_force(&i0.mul_motion(&v0)) + x1.inv_apply_force(&f1);
+    GenVec::from([
+        f0.lin.x, f0.lin.y, f0.lin.z, f0.ang.x, f0.ang.y, f0.ang.z, f1.ang.z, f2.ang.z,
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spatial::rot_x;
+
+    #[test]
+    fn bias_equals_inverse_dynamics_at_zero_acceleration() {
+        let model = Model::qms();
+        let r = crate::spatial::rot_z(0.7) * rot_x(-0.4);
+        for (k, theta) in [[0.3, -1.2], [1.57, 0.0], [2.9, 1.4]]
+            .into_iter()
+            .enumerate()
+        {
+            let nu = GenVec::from_fn(|i, _| ((i + 3 * k) as f64 * 0.7).sin());
+            let arm = arm_transforms(&model, theta);
+            for (payload, gravity) in [(0.0, true), (0.15, true), (0.15, false)] {
+                let full = rnea_with(&model, payload, &arm, &r, &nu, &GenVec::zeros(), gravity);
+                let bias = bias_with(&model, payload, &arm, &r, &nu, gravity);
+                assert!(
+                    (full - bias).abs().max() <= 1e-15 * full.abs().max(),
+                    "{full} {bias}"
+                );
+            }
+        }
+    }
 }
