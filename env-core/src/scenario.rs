@@ -16,7 +16,7 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::control::{DobController, DobGains, DobOutput, ZetaTrajectory};
+use crate::control::{Controller, ControllerKind, DobGains, DobOutput, FmrlcGains, ZetaTrajectory};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
 use crate::kinematics::{EePose, IkOptions, euler_zyx, ik, rotation_angle};
@@ -328,8 +328,30 @@ pub fn run_dob(
     gains_name: &str,
     log_every: u64,
 ) -> Result<RunResult> {
-    cfg.validate()?;
     gains.validate()?;
+    run_controller(
+        model,
+        cfg,
+        ControllerKind::Dob,
+        &gains,
+        &FmrlcGains::qms(),
+        gains_name,
+        log_every,
+    )
+}
+
+/// Runs the scenario with the controller `kind` (DOB with `dob_gains`, FMRLC with
+/// `fmrlc_gains`); `gains_name` labels the gains in the summary.
+pub fn run_controller(
+    model: Arc<Model>,
+    cfg: &ScenarioConfig,
+    kind: ControllerKind,
+    dob_gains: &DobGains,
+    fmrlc_gains: &FmrlcGains,
+    gains_name: &str,
+    log_every: u64,
+) -> Result<RunResult> {
+    cfg.validate()?;
     let n_steps = (cfg.duration / cfg.dt).round() as u64;
     let step_at = |t: f64| (t / cfg.dt).round() as u64;
     let pick_step = step_at(cfg.pick_time);
@@ -368,7 +390,7 @@ pub fn run_dob(
     // One measurement per physics step: the one taken at time t feeds the controller call
     // at t (the first one also resets the controller).
     let mut q_meas = measure(sim.state(), &mut rng);
-    let mut ctrl = DobController::new(gains, &model, &q_meas, 0.0)?;
+    let mut ctrl = Controller::new(kind, dob_gains, fmrlc_gains, &model, &q_meas, 0.0)?;
     let z0 = x0.q_paper();
     let mut traj = ZetaTrajectory::hold([z0[0], z0[1], z0[2], z0[5], z0[6], z0[7]]);
     let ctrl_dt = cfg.dt * f64::from(cfg.control_every);
@@ -507,7 +529,7 @@ pub fn run_dob(
     }
     Ok(RunResult {
         summary: Summary {
-            controller: "dob".into(),
+            controller: kind.name().into(),
             gains: gains_name.into(),
             noise: cfg.noise,
             seed: cfg.seed,

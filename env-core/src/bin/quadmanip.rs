@@ -1,6 +1,6 @@
 //! `quadmanip`: command-line runner of the QMS simulator.
 //!
-//! `quadmanip paper --controller dob [--gains paper|tuned] [--noise on|off] [--seed N]
+//! `quadmanip paper --controller dob|fmrlc [--gains paper|tuned] [--noise on|off] [--seed N]
 //! [--log-hz H] [--plant FILE.toml] --out DIR` runs the paper's §5 scenario and writes
 //! `DIR/trajectory.csv`, `DIR/summary.json` and a table on stdout.
 
@@ -10,10 +10,12 @@ use std::sync::Arc;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use quadmanip_core::batch::{AutoReset, Batch};
-use quadmanip_core::control::{DobGains, GainPreset, eq33_check, eq33_table};
+use quadmanip_core::control::{
+    ControllerKind, DobGains, FmrlcGains, GainPreset, eq33_check, eq33_table,
+};
 use quadmanip_core::env::{ActionMode, EnvConfig};
 use quadmanip_core::eval::evaluate_reference;
-use quadmanip_core::scenario::{ScenarioConfig, run_dob, write_trajectory_csv};
+use quadmanip_core::scenario::{ScenarioConfig, run_controller, run_dob, write_trajectory_csv};
 use quadmanip_core::task::TaskKind;
 use quadmanip_core::{Error, Model, PlantConfig, bench};
 
@@ -32,6 +34,8 @@ struct Cli {
 enum Controller {
     /// The disturbance-observer controller of the paper (Fig. 3, eqs. 15–21).
     Dob,
+    /// Fuzzy model reference learning control (Layne–Passino), the paper's comparison.
+    Fmrlc,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -146,6 +150,9 @@ enum Command {
         /// DOB gains (TOML, the fields of `DobGains`); overrides --gains.
         #[arg(long)]
         gains_file: Option<PathBuf>,
+        /// FMRLC parameters (TOML, the fields of `FmrlcGains`); default: the qms design.
+        #[arg(long)]
+        fmrlc_file: Option<PathBuf>,
         /// Plant configuration (TOML); default: the qms preset.
         #[arg(long)]
         plant: Option<PathBuf>,
@@ -314,12 +321,13 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
         Command::Paper {
-            controller: Controller::Dob,
+            controller,
             gains,
             noise,
             seed,
             log_hz,
             gains_file,
+            fmrlc_file,
             plant,
             out,
         } => {
@@ -344,7 +352,24 @@ fn run(cli: Cli) -> Result<(), Error> {
                 Some(f) => (DobGains::load(&f)?, "file"),
                 None => (DobGains::preset(p), name),
             };
-            let result = run_dob(model, &cfg, gains, name, log_every)?;
+            let result = match controller {
+                Controller::Dob => run_dob(model, &cfg, gains, name, log_every)?,
+                Controller::Fmrlc => {
+                    let (fg, fname) = match fmrlc_file {
+                        Some(f) => (FmrlcGains::load(&f)?, "file"),
+                        None => (FmrlcGains::qms(), "qms"),
+                    };
+                    run_controller(
+                        model,
+                        &cfg,
+                        ControllerKind::Fmrlc,
+                        &gains,
+                        &fg,
+                        fname,
+                        log_every,
+                    )?
+                }
+            };
             std::fs::create_dir_all(&out).map_err(|e| Error::Io {
                 path: out.display().to_string(),
                 reason: e.to_string(),

@@ -411,66 +411,84 @@ impl DobController {
         for ((tau, ch), qdd) in tau_zeta.iter_mut().zip(self.zeta.iter_mut()).zip(qdd_des) {
             *tau = ch.inner(*qdd, dt).0;
         }
-        // Eq. (17): σ_ref = (1/F_Z) [[cψ, sψ], [sψ, −cψ]] [F_X, F_Y].
-        let psi = q_meas[5];
-        let (sps, cps) = psi.sin_cos();
-        let fz = tau_zeta[2].max(1e-3);
-        let mut sigma_ref = [
-            (cps * tau_zeta[0] + sps * tau_zeta[1]) / fz,
-            (sps * tau_zeta[0] - cps * tau_zeta[1]) / fz,
-        ];
-        let tilt = sigma_ref[0].hypot(sigma_ref[1]);
-        let tilt_limited = tilt > self.gains.max_tilt;
-        if tilt_limited {
-            let s = self.gains.max_tilt / tilt;
-            sigma_ref = sigma_ref.map(|v| v * s);
+        let mut out =
+            sigma_loop_and_mix(&self.gains, &mut self.sigma, model, q_meas, &tau_zeta, dt);
+        out.qdd_des_zeta = *qdd_des;
+        out
+    }
+}
+
+/// The σ stages shared by the ζ controllers (DOB and FMRLC): eq. (17) σ references from
+/// `τ_ζ`, the σ DOB loop (gains `kp_sigma`, `kd_sigma` and the σ channels), thrust and body
+/// torques, the mixer and the joint-torque limits. `qdd_des_zeta` is left zero.
+pub fn sigma_loop_and_mix(
+    gains: &DobGains,
+    sigma: &mut [DobChannel; 2],
+    model: &Model,
+    q_meas: &[f64; 8],
+    tau_zeta: &[f64; 6],
+    dt: f64,
+) -> DobOutput {
+    let tau_zeta = *tau_zeta;
+    // Eq. (17): σ_ref = (1/F_Z) [[cψ, sψ], [sψ, −cψ]] [F_X, F_Y].
+    let psi = q_meas[5];
+    let (sps, cps) = psi.sin_cos();
+    let fz = tau_zeta[2].max(1e-3);
+    let mut sigma_ref = [
+        (cps * tau_zeta[0] + sps * tau_zeta[1]) / fz,
+        (sps * tau_zeta[0] - cps * tau_zeta[1]) / fz,
+    ];
+    let tilt = sigma_ref[0].hypot(sigma_ref[1]);
+    let tilt_limited = tilt > gains.max_tilt;
+    if tilt_limited {
+        let s = gains.max_tilt / tilt;
+        sigma_ref = sigma_ref.map(|v| v * s);
+    }
+    // σ loop, σ = [θ, φ].
+    let sigma_meas = [q_meas[4], q_meas[3]];
+    let mut tau_sigma = [0.0; 2];
+    for k in 0..2 {
+        let v = sigma[k].estimate_velocity(sigma_meas[k], dt);
+        let qdd = outer_pd(
+            gains.kp_sigma[k],
+            gains.kd_sigma[k],
+            sigma_ref[k] - sigma_meas[k],
+            -v,
+            0.0,
+        );
+        tau_sigma[k] = sigma[k].inner(qdd, dt).0;
+    }
+    // Thrust and body torques.
+    let (phi, theta) = (q_meas[3], q_meas[4]);
+    let (sp, cp) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let thrust = tau_zeta[2] / (cp * ct).max(0.2);
+    let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
+    let tau_euler = Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]);
+    let n_b = e.transpose().lu().solve(&tau_euler).unwrap_or(tau_euler);
+    let mixed = mix(model, thrust, &n_b);
+    let lim = model.config.joints.torque_limit;
+    let joint = [tau_zeta[4], tau_zeta[5]].map(|t| {
+        if t.is_finite() {
+            t.clamp(-lim, lim)
+        } else {
+            0.0
         }
-        // σ loop, σ = [θ, φ].
-        let sigma_meas = [q_meas[4], q_meas[3]];
-        let mut tau_sigma = [0.0; 2];
-        for k in 0..2 {
-            let v = self.sigma[k].estimate_velocity(sigma_meas[k], dt);
-            let qdd = outer_pd(
-                self.gains.kp_sigma[k],
-                self.gains.kd_sigma[k],
-                sigma_ref[k] - sigma_meas[k],
-                -v,
-                0.0,
-            );
-            tau_sigma[k] = self.sigma[k].inner(qdd, dt).0;
-        }
-        // Thrust and body torques.
-        let (phi, theta) = (q_meas[3], q_meas[4]);
-        let (sp, cp) = phi.sin_cos();
-        let (st, ct) = theta.sin_cos();
-        let thrust = tau_zeta[2] / (cp * ct).max(0.2);
-        let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
-        let tau_euler = Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]);
-        let n_b = e.transpose().lu().solve(&tau_euler).unwrap_or(tau_euler);
-        let mixed = mix(model, thrust, &n_b);
-        let lim = model.config.joints.torque_limit;
-        let joint = [tau_zeta[4], tau_zeta[5]].map(|t| {
-            if t.is_finite() {
-                t.clamp(-lim, lim)
-            } else {
-                0.0
-            }
-        });
-        DobOutput {
-            inputs: Inputs {
-                rotor: mixed.rotor,
-                joint,
-            },
-            tau_zeta,
-            tau_sigma,
-            sigma_ref,
-            qdd_des_zeta: *qdd_des,
-            rotor_saturated: mixed.saturated,
-            joint_saturated: [
-                tau_zeta[4].abs() > lim || !tau_zeta[4].is_finite(),
-                tau_zeta[5].abs() > lim || !tau_zeta[5].is_finite(),
-            ],
-            tilt_limited,
-        }
+    });
+    DobOutput {
+        inputs: Inputs {
+            rotor: mixed.rotor,
+            joint,
+        },
+        tau_zeta,
+        tau_sigma,
+        sigma_ref,
+        qdd_des_zeta: [0.0; 6],
+        rotor_saturated: mixed.saturated,
+        joint_saturated: [
+            tau_zeta[4].abs() > lim || !tau_zeta[4].is_finite(),
+            tau_zeta[5].abs() > lim || !tau_zeta[5].is_finite(),
+        ],
+        tilt_limited,
     }
 }
