@@ -23,14 +23,28 @@ toolchain:
 build: toolchain
 	$(CARGO) build --release --bin quadmanip
 
-demo: build
+# The main job (README): the paper's DOB-vs-FMRLC reproduction, a PPO policy trained on
+# Reach-v0 (dob mode) for DEMO_MINUTES, and the learned-vs-DOB-vs-FMRLC evaluation on 100
+# fixed-seed episodes. Everything lands under $(RESULTS)/.
+DEMO_MINUTES ?= 10
+demo: build python
 	@mkdir -p $(RESULTS)
-	@echo "== paper scenario (§5), DOB controller, tuned gains, measurement noise on =="
-	$(BIN) paper --controller dob --gains tuned --noise on --seed 0 --out $(RESULTS)/paper-dob-tuned
+	@echo "== 1. the paper's §5 scenario: DOB vs FMRLC (Figs. 4-6, table) =="
+	$(VPY) -m baselines.paper --out $(RESULTS)/paper
 	@echo
-	@echo "== the paper's Table 1 gains on the same plant (see README: eq. 33) =="
+	@echo "== 2. the paper's Table 1 gains on the same plant (see README: eq. 33) =="
 	$(BIN) gains --gains paper
-	$(BIN) paper --controller dob --gains paper --noise on --seed 0 --out $(RESULTS)/paper-dob-table1
+	$(BIN) paper --controller dob --gains paper --noise on --seed 0 --out $(RESULTS)/paper-dob-table1 | tail -4
+	@echo
+	@echo "== 3. PPO on Reach-v0 (dob mode), $(DEMO_MINUTES) min of training on this machine =="
+	rm -rf $(RESULTS)/runs/reach-ppo-demo
+	$(VPY) -m baselines.train --algo ppo --task Reach-v0 --action-mode dob \
+		--time-budget-min $(DEMO_MINUTES) --out $(RESULTS)/runs/reach-ppo-demo
+	@echo
+	@echo "== 4. learned vs DOB vs FMRLC, 100 fixed-seed episodes =="
+	$(VPY) -m baselines.evaluate --task Reach-v0 --episodes 100 --seed 0 \
+		--policy $(RESULTS)/runs/reach-ppo-demo --policy dob:dob --policy dob --policy fmrlc \
+		--out $(RESULTS)/eval-reach
 
 fmt:
 	$(CARGO) fmt --all -- --check

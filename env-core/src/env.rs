@@ -34,7 +34,7 @@ use std::sync::Arc;
 use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::control::{DobController, DobGains, ZetaTrajectory};
+use crate::control::{Controller, ControllerKind, DobGains, FmrlcGains, ZetaTrajectory};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
 use crate::kinematics::{IkOptions, Pose, fk, ik, rotation_angle};
@@ -157,7 +157,10 @@ pub struct RewardWeights {
     pub alive: f64,
     /// `success = success` on the step the task succeeds.
     pub success: f64,
-    /// `crash = −crash` on a crash, tilt, out-of-bounds, divergence or drop.
+    /// `crash = −crash − n_left·(pos·‖Δp‖ + ori·angle)` on a crash, tilt, out-of-bounds,
+    /// divergence or drop, `n_left` the steps left in the episode: a failure costs at least
+    /// what the rest of the episode would have cost at its final error, so ending an episode
+    /// early never pays.
     pub crash: f64,
     /// `grasp = grasp` on the step the object is grasped (`PickPlace-v0`).
     pub grasp: f64,
@@ -267,6 +270,11 @@ pub struct EnvConfig {
     pub plant: PlantConfig,
     /// DOB gains of the inner loop (`dob`, `setpoint`).
     pub gains: DobGains,
+    /// The controller that tracks the agent's set points in `setpoint` mode: `dob` (default)
+    /// or `fmrlc`. The `dob` and `motor` modes always use the DOB.
+    pub controller: ControllerKind,
+    /// FMRLC parameters (used when `controller` is `fmrlc`).
+    pub fmrlc: FmrlcGains,
     /// The reference policy.
     pub reference: ReferenceConfig,
     /// Measurement noise; default off except for `Track-v0` (the paper's N(1e-3, 5e-3)).
@@ -310,6 +318,8 @@ impl EnvConfig {
             episode_seconds,
             plant,
             gains: DobGains::tuned(),
+            controller: ControllerKind::Dob,
+            fmrlc: FmrlcGains::qms(),
             reference: ReferenceConfig::default(),
             noise,
             randomization: Randomization::default(),
@@ -380,6 +390,18 @@ impl EnvConfig {
         pos("episode_seconds", self.episode_seconds)?;
         self.plant.validate()?;
         self.gains.validate()?;
+        if self.controller == ControllerKind::Fmrlc {
+            if self.action_mode != ActionMode::Setpoint {
+                return Err(Error::config(
+                    "controller",
+                    format!(
+                        "`fmrlc` tracks set points, so it needs action_mode `setpoint` (got `{}`)",
+                        self.action_mode.name()
+                    ),
+                ));
+            }
+            self.fmrlc.validate()?;
+        }
         self.reference.motor_gains.validate().map_err(|e| match e {
             Error::InvalidConfig { field, reason } => {
                 Error::config(format!("reference.motor_{field}"), reason)
@@ -588,7 +610,7 @@ pub const MAX_LATENCY: usize = 8;
 pub const MAX_ACT: usize = 7;
 
 /// Names of the observation entries before the previous action.
-pub const OBS_BASE_NAMES: [&str; 40] = [
+pub const OBS_BASE_NAMES: [&str; OBS_BASE] = [
     "X",
     "Y",
     "Z", // measured body position − arena centre (m)
@@ -629,7 +651,16 @@ pub const OBS_BASE_NAMES: [&str; 40] = [
     "rz_err",       // rotation vector of R_goal·R_eeᵀ (rad)
     "payload_held", // 1 while an object is held
     "time_left",    // fraction of the episode left
+    "dX_goal_q",
+    "dY_goal_q",
+    "dZ_goal_q",
+    "dpsi_goal_q",
+    "dtheta1_goal_q",
+    "dtheta2_goal_q", // goal in ζ space (its IK, eqs. 6–13) − measured ζ (ψ wrapped)
 ];
+
+/// Length of [`OBS_BASE_NAMES`].
+pub const OBS_BASE: usize = 46;
 
 /// Names of the reward terms, in summation order.
 pub const REWARD_TERMS: [&str; 8] = [
@@ -885,7 +916,7 @@ fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, Vec<f32>) {
     let lim = crate::sim::DivergenceLimits::default();
     let pi = std::f64::consts::PI;
     let span = l.arena_half.iter().fold(0.0f64, |m, v| m.max(*v));
-    let mut hi = vec![0.0f64; 40];
+    let mut hi = vec![0.0f64; OBS_BASE];
     for k in 0..3 {
         hi[k] = l.arena_half[k] + 1.0;
         hi[17 + k] = l.arena_half[k] + 1.5;
@@ -914,6 +945,12 @@ fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, Vec<f32>) {
     }
     hi[38] = 1.0;
     hi[39] = 1.0;
+    for k in 0..3 {
+        hi[40 + k] = 2.0 * span + 3.0;
+    }
+    hi[43] = pi + 0.01;
+    hi[44] = 4.0 * pi;
+    hi[45] = 4.0 * pi;
     let mut lo: Vec<f64> = hi.iter().map(|v| -v).collect();
     lo[38] = 0.0;
     lo[39] = 0.0;
@@ -966,7 +1003,7 @@ pub struct Env {
     index: u64,
     model: Arc<Model>,
     sim: Sim,
-    ctrl: DobController,
+    ctrl: Controller,
     planner: ZetaTrajectory,
     inner: ZetaTrajectory,
     setpoint: [f64; 6],
@@ -1005,7 +1042,14 @@ impl Env {
             x0,
         )?;
         let q0 = x0.q_paper();
-        let ctrl = DobController::new(shared.config.gains.clone(), &model, &q0, 0.0)?;
+        let ctrl = Controller::new(
+            ControllerKind::Dob,
+            &shared.config.gains,
+            &shared.config.fmrlc,
+            &model,
+            &q0,
+            0.0,
+        )?;
         let hold = ZetaTrajectory::hold([q0[0], q0[1], q0[2], q0[5], q0[6], q0[7]]);
         let mut env = Self {
             model,
@@ -1076,6 +1120,26 @@ impl Env {
             TaskState::Track { segment } => self.shared.config.track.scenario.segments[*segment]
                 .target
                 .to_pose(),
+        }
+    }
+    /// The current goal in ζ space `[X, Y, Z, ψ, θ1, θ2]` (the IK of [`Env::goal`]).
+    pub fn goal_zeta(&self) -> [f64; 6] {
+        match &self.task {
+            TaskState::Reach { goal_zeta, .. } => *goal_zeta,
+            TaskState::PickPlace {
+                object_zeta,
+                place_zeta,
+                held,
+                placed,
+                ..
+            } => {
+                if *held || *placed {
+                    *place_zeta
+                } else {
+                    *object_zeta
+                }
+            }
+            TaskState::Track { segment } => self.shared.track_zeta[*segment],
         }
     }
     /// The object's pose if one exists and is not held (`PickPlace-v0`), and the place pose.
@@ -1250,7 +1314,19 @@ impl Env {
         } else {
             cfg.gains.clone()
         };
-        self.ctrl = DobController::new(gains, &self.model, &self.q_meas, self.sim.payload())?;
+        let kind = if cfg.action_mode == ActionMode::Setpoint {
+            cfg.controller
+        } else {
+            ControllerKind::Dob
+        };
+        self.ctrl = Controller::new(
+            kind,
+            &gains,
+            &cfg.fmrlc,
+            &self.model,
+            &self.q_meas,
+            self.sim.payload(),
+        )?;
         self.update_reference();
         Ok(())
     }
@@ -1533,6 +1609,12 @@ impl Env {
 
         // Reward.
         let w = &cfg.reward;
+        if terms[6] != 0.0 {
+            // A failure costs at least what the rest of the episode would have cost at the
+            // error it ended with, so that ending an episode early never pays.
+            let remaining = sh.spec.max_steps.saturating_sub(self.steps) as f64;
+            terms[6] -= remaining * (w.pos * pos_err + w.ori * ori_err);
+        }
         let inv = 1.0 / na as f64;
         let (mut eff, mut smooth) = (0.0, 0.0);
         for k in 0..na {
@@ -1650,7 +1732,7 @@ impl Env {
         let ee = fk(&sh.model, q);
         let goal = self.goal();
         let rerr = Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis();
-        let mut o = [0.0f64; 40];
+        let mut o = [0.0f64; OBS_BASE];
         o[0] = q[0] - c[0];
         o[1] = q[1] - c[1];
         o[2] = q[2] - c[2];
@@ -1672,10 +1754,16 @@ impl Env {
         }
         o[38] = f64::from(u8::from(self.payload_held()));
         o[39] = 1.0 - self.steps as f64 / sh.spec.max_steps as f64;
+        let gz = self.goal_zeta();
+        let zeta = [q[0], q[1], q[2], q[5], q[6], q[7]];
+        for k in 0..6 {
+            o[40 + k] = gz[k] - zeta[k];
+        }
+        o[43] = crate::kinematics::wrap_angle(o[43]);
         for (dst, src) in obs.iter_mut().zip(o.iter()) {
             *dst = *src as f32;
         }
-        for (dst, src) in obs[40..].iter_mut().zip(self.prev_action.iter()) {
+        for (dst, src) in obs[OBS_BASE..].iter_mut().zip(self.prev_action.iter()) {
             *dst = *src as f32;
         }
     }

@@ -103,7 +103,8 @@ pub fn aggregate(
     }
 }
 
-/// Runs the reference policy for `episodes` episodes on a batch of up to `max_envs` envs.
+/// Runs the reference policy for `episodes` episodes on a batch of up to `max_envs` envs
+/// (labelled `fmrlc` when `cfg` has FMRLC track the set points, `dob` otherwise).
 pub fn evaluate_reference(
     cfg: EnvConfig,
     episodes: usize,
@@ -141,5 +142,9 @@ pub fn evaluate_reference(
             }
         }
     }
-    Ok(aggregate(&cfg, "dob", seed, &all))
+    let policy = match (cfg.action_mode, cfg.controller) {
+        (crate::env::ActionMode::Setpoint, crate::control::ControllerKind::Fmrlc) => "fmrlc",
+        _ => "dob",
+    };
+    Ok(aggregate(&cfg, policy, seed, &all))
 }

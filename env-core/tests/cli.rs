@@ -114,3 +114,74 @@ fn gains_reports_eq33() {
         .unwrap();
     assert_eq!(j2["bandwidth_ok"], false);
 }
+
+#[test]
+fn fmrlc_runs_in_paper_and_eval_and_its_errors_are_named() {
+    let out = tmpdir("fmrlc");
+    let o = bin()
+        .args(["paper", "--controller", "fmrlc", "--log-hz", "10", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["controller"], "fmrlc");
+    assert!(summary["diverged"].is_null());
+    let o = bin()
+        .args([
+            "eval",
+            "--task",
+            "Reach-v0",
+            "--policy",
+            "fmrlc",
+            "--episodes",
+            "4",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["policy"], "fmrlc");
+    assert_eq!(r["action_mode"], "setpoint");
+    for (args, needle) in [
+        (
+            vec!["eval", "--task", "Reach-v0", "--policy", "pid"],
+            "--policy",
+        ),
+        (
+            vec![
+                "eval",
+                "--task",
+                "Reach-v0",
+                "--policy",
+                "fmrlc",
+                "--action-mode",
+                "dob",
+            ],
+            "--action-mode",
+        ),
+        (vec!["eval", "--task", "Fly-v0"], "Fly-v0"),
+    ] {
+        let o = bin().args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    // A FMRLC file with a bad field is named.
+    let f = out.join("bad.toml");
+    let mut g = quadmanip_core::control::FmrlcGains::qms();
+    g.sets = 4;
+    std::fs::write(&f, toml::to_string(&g).unwrap()).unwrap();
+    let o = bin()
+        .args(["paper", "--controller", "fmrlc", "--fmrlc-file"])
+        .arg(&f)
+        .arg("--out")
+        .arg(out.join("o"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("fmrlc.sets"));
+    let _ = std::fs::remove_dir_all(&out);
+}

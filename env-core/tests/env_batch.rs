@@ -319,3 +319,34 @@ fn domain_randomisation_changes_episodes_deterministically() {
         "reference should still mostly succeed under randomisation: {s1}"
     );
 }
+
+#[test]
+fn fmrlc_tracks_set_points_only_and_observes_the_zeta_goal() {
+    use quadmanip_core::control::ControllerKind;
+    let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
+    cfg.controller = ControllerKind::Fmrlc;
+    let e = Batch::new(cfg, 1, 0, AutoReset::SameStep, None).unwrap_err();
+    assert!(e.to_string().contains("`controller`"), "{e}");
+
+    let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Setpoint);
+    cfg.controller = ControllerKind::Fmrlc;
+    let mut b = Batch::new(cfg, 2, 3, AutoReset::SameStep, None).unwrap();
+    let names = b.spec().obs_names.clone();
+    let gq = names.iter().position(|n| n == "dX_goal_q").unwrap();
+    let first: Vec<f32> = b.observations()[gq..gq + 6].to_vec();
+    assert!(first.iter().any(|v| v.abs() > 1e-3), "{first:?}");
+    let mut a = vec![0.0f32; b.reference_actions().len()];
+    let mut succeeded = [false; 2];
+    for _ in 0..400 {
+        a.copy_from_slice(b.reference_actions());
+        b.step(&a).unwrap();
+        assert!(b.observations().iter().all(|v| v.is_finite()));
+        for (i, s) in succeeded.iter_mut().enumerate() {
+            if let Some(info) = b.info(i) {
+                *s |= info.termination == Some(Termination::Success);
+            }
+        }
+    }
+    // FMRLC tracking the reference set points reaches both goals.
+    assert_eq!(succeeded, [true, true]);
+}

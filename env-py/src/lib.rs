@@ -697,6 +697,65 @@ fn default_config_json(task: &str, action_mode: &str) -> PyResult<String> {
         .map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
+/// `(summary JSON, log, column names)` of [`paper_scenario`].
+type ScenarioOutput<'py> = (String, Bound<'py, PyArray2<f64>>, Vec<&'static str>);
+
+/// The paper's §5 scenario (the `Track-v0` schedule: 70 s, 150 g picked at 15 s and released
+/// at 55 s) with the `dob` or `fmrlc` controller at 1 kHz. Returns the summary as JSON, the
+/// log (rows every `1000/log_hz` physics steps) and its column names.
+#[pyfunction]
+#[pyo3(signature = (controller = "dob", noise = true, seed = 0, log_hz = 100.0, gains = "tuned"))]
+fn paper_scenario<'py>(
+    py: Python<'py>,
+    controller: &str,
+    noise: bool,
+    seed: u64,
+    log_hz: f64,
+    gains: &str,
+) -> PyResult<ScenarioOutput<'py>> {
+    use quadmanip_core::control::{ControllerKind, DobGains, FmrlcGains, GainPreset};
+    use quadmanip_core::scenario::{ScenarioConfig, TRAJECTORY_COLUMNS, run_controller};
+    guarded(|| {
+        let kind: ControllerKind = controller.parse().map_err(py_err)?;
+        let preset: GainPreset = gains.parse().map_err(py_err)?;
+        let mut cfg = ScenarioConfig::paper();
+        cfg.noise = noise;
+        cfg.seed = seed;
+        let physics_hz = 1.0 / cfg.dt;
+        if !(log_hz.is_finite() && log_hz > 0.0 && log_hz <= physics_hz) {
+            return Err(input_err(
+                "log_hz",
+                format!("must be in (0, {physics_hz}], got {log_hz}"),
+            ));
+        }
+        let log_every = (physics_hz / log_hz).round().max(1.0) as u64;
+        let model = Arc::new(Model::qms());
+        let name = match kind {
+            ControllerKind::Dob => gains,
+            ControllerKind::Fmrlc => "qms",
+        };
+        let result = py
+            .detach(|| {
+                run_controller(
+                    model,
+                    &cfg,
+                    kind,
+                    &DobGains::preset(preset),
+                    &FmrlcGains::qms(),
+                    name,
+                    log_every,
+                )
+            })
+            .map_err(py_err)?;
+        let json = serde_json::to_string(&result.summary)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let rows = result.log.len();
+        let flat: Vec<f64> = result.log.iter().flat_map(|r| r.iter().copied()).collect();
+        let log = mat2(py, flat, rows, TRAJECTORY_COLUMNS.len())?;
+        Ok((json, log, TRAJECTORY_COLUMNS.to_vec()))
+    })
+}
+
 extern "C" fn after_fork_in_child() {
     quadmanip_core::batch::force_sequential(true);
 }
@@ -726,6 +785,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(action_modes, m)?)?;
     m.add_function(wrap_pyfunction!(episode_fields, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(paper_scenario, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -59,10 +59,12 @@ enum Command {
         /// Task id: Reach-v0, PickPlace-v0, Track-v0 (or quadmanip/…).
         #[arg(long)]
         task: String,
-        /// Action mode: motor, dob, setpoint.
-        #[arg(long, default_value = "dob")]
-        action_mode: String,
-        /// Policy: dob (the analytic reference).
+        /// Action mode: motor, dob, setpoint (default: dob for --policy dob, setpoint for
+        /// fmrlc).
+        #[arg(long)]
+        action_mode: Option<String>,
+        /// Policy: dob (the analytic DOB reference in the action mode) or fmrlc (FMRLC
+        /// tracking the reference set points; setpoint mode).
         #[arg(long, default_value = "dob")]
         policy: String,
         /// Episodes.
@@ -191,19 +193,28 @@ fn run(cli: Cli) -> Result<(), Error> {
             threads,
             json,
         } => {
-            if policy != "dob" {
-                return Err(Error::InvalidInput {
-                    name: "--policy".into(),
-                    reason: format!("unknown policy `{policy}` (known: dob)"),
-                });
-            }
+            let kind: ControllerKind = policy.parse().map_err(|_| Error::InvalidInput {
+                name: "--policy".into(),
+                reason: format!("unknown policy `{policy}` (known: dob, fmrlc)"),
+            })?;
             if episodes == 0 || episodes > 1_000_000 {
                 return Err(Error::InvalidInput {
                     name: "--episodes".into(),
                     reason: "must be in 1..=1000000".into(),
                 });
             }
-            let cfg = env_config(&task, &action_mode, &set)?;
+            let mode = action_mode.unwrap_or_else(|| match kind {
+                ControllerKind::Dob => "dob".into(),
+                ControllerKind::Fmrlc => "setpoint".into(),
+            });
+            if kind == ControllerKind::Fmrlc && mode != "setpoint" {
+                return Err(Error::InvalidInput {
+                    name: "--action-mode".into(),
+                    reason: format!("--policy fmrlc tracks set points: use setpoint, not `{mode}`"),
+                });
+            }
+            let mut cfg = env_config(&task, &mode, &set)?;
+            cfg.controller = kind;
             let pool = threads.map(Batch::thread_pool).transpose()?;
             let t0 = std::time::Instant::now();
             let r = evaluate_reference(cfg, episodes, seed, 256, pool)?;

@@ -124,6 +124,23 @@ impl Controller {
         }
     }
 
+    /// One call from given ζ desired accelerations (the DOB inner loop). FMRLC tracks
+    /// references only and returns zero inputs here; environment configurations that would
+    /// ask it are rejected by validation.
+    #[inline]
+    pub fn step_acceleration(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        qdd_des_zeta: &[f64; 6],
+        dt: f64,
+    ) -> DobOutput {
+        match self {
+            Controller::Dob(c) => c.step_acceleration(model, q_meas, qdd_des_zeta, dt),
+            Controller::Fmrlc(_) => DobOutput::default(),
+        }
+    }
+
     /// Velocity estimates `[Ẋ, Ẏ, Ż, φ̇, θ̇, ψ̇, θ̇1, θ̇2]`.
     pub fn velocity_estimates(&self) -> [f64; 8] {
         match self {

@@ -26,6 +26,7 @@ from .errors import (
 )
 from .model import Model
 from .policy import DOBPolicy
+from .scenario import paper_scenario
 
 ENV_IDS = tuple(f"quadmanip/{t}" for t in task_ids())
 
@@ -62,6 +63,7 @@ __all__ = [
     "QuadmanipIOError",
     "action_modes",
     "default_config_json",
+    "paper_scenario",
     "task_ids",
     "__version__",
 ]

@@ -1,0 +1,105 @@
+"""Shared helpers of the baselines CLIs: task ids, hyperparameters, clear argument errors."""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any, Callable, NoReturn
+
+import quadmanip
+
+HYPERPARAMS = Path(__file__).with_name("hyperparams.toml")
+ALGOS = ("ppo", "sac")
+ACTION_MODES = ("motor", "dob", "setpoint")
+
+
+class UsageError(Exception):
+    """A command-line argument is wrong; the message names it and what is accepted."""
+
+
+def fail(prog: str, err: Exception) -> NoReturn:
+    print(f"{prog}: error: {err}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def cli_main(prog: str, parse_args: Callable[[Any], Any], run: Callable[[Any], int], argv: list[str] | None) -> int:
+    """Parses ``argv`` and runs; a UsageError becomes ``prog: error: …`` and exit status 2."""
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except UsageError as e:
+        fail(prog, e)
+
+
+def json_object(flag: str, text: str) -> dict[str, Any]:
+    """The JSON object given to ``flag`` (e.g. ``--set``), or a UsageError naming it."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise UsageError(f"{flag}: not a JSON object: {e}") from None
+    if not isinstance(value, dict):
+        raise UsageError(f"{flag}: must be a JSON object")
+    return value
+
+
+def task_name(task: str) -> str:
+    """``quadmanip/Reach-v0`` or ``Reach-v0`` -> ``Reach-v0``; anything else is a UsageError."""
+    known = list(quadmanip.task_ids())
+    short = task.removeprefix("quadmanip/")
+    if short not in known:
+        raise UsageError(f"--task: unknown task {task!r} (known: {', '.join(known)}, with or without 'quadmanip/')")
+    return short
+
+
+def action_mode(mode: str) -> str:
+    if mode not in ACTION_MODES:
+        raise UsageError(f"--action-mode: unknown action mode {mode!r} (known: {', '.join(ACTION_MODES)})")
+    return mode
+
+
+def load_hyperparams(algo: str, task: str, mode: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
+    """Hyperparameters for ``algo`` on ``task`` in ``mode``: the ``[algo.default]`` table, then
+    ``[algo."Task"]``, then ``[algo."Task".mode]`` (later tables override earlier ones)."""
+    if algo not in ALGOS:
+        raise UsageError(f"--algo: unknown algorithm {algo!r} (known: {', '.join(ALGOS)})")
+    try:
+        table = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise UsageError(f"--hyperparams: no such file {str(path)!r}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"--hyperparams: {path} is not valid TOML: {e}") from None
+    algo_t = table.get(algo, {})
+    out: dict[str, Any] = dict(algo_t.get("default", {}))
+    task_t = algo_t.get(task, {})
+    # Inside a task table, a sub-table named after an action mode holds that mode's overrides.
+    out.update({k: v for k, v in task_t.items() if k not in ACTION_MODES})
+    mode_t = task_t.get(mode, {})
+    if not isinstance(mode_t, dict):
+        raise UsageError(f"--hyperparams: [{algo}.\"{task}\".{mode}] must be a table")
+    out.update(mode_t)
+    return out
+
+
+def versions() -> dict[str, str]:
+    import gymnasium
+    import numpy
+    import stable_baselines3
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "quadmanip": getattr(quadmanip, "__version__", "?"),
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gymnasium.__version__,
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
+    }
+
+
+def write_json(path: Path, obj: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")

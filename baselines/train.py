@@ -1,0 +1,250 @@
+"""Train an SB3 policy (PPO or SAC) on a quadmanip task, in-process or over gRPC.
+
+    python -m baselines.train --algo ppo --task Reach-v0 --action-mode dob \\
+        --num-envs 16 --timesteps 3000000 --out runs/reach-ppo [--remote 127.0.0.1:50051]
+
+Writes into ``--out``: ``model.zip`` (and ``vecnormalize.pkl`` when observations are
+normalised), ``config.json`` (every argument, the hyperparameters used, the env spec and the
+package versions), ``checkpoints/`` every ``--checkpoint-every`` steps, TensorBoard logs in
+``tb/`` and ``train_summary.json`` (steps, wall time, throughput). ``--resume`` continues the
+run in ``--out`` from its latest model or checkpoint up to ``--timesteps`` in total.
+``--time-budget-min`` stops cleanly (and saves) when the wall-clock budget is used up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from .common import (
+    ACTION_MODES,
+    ALGOS,
+    HYPERPARAMS,
+    UsageError,
+    action_mode,
+    cli_main,
+    json_object,
+    load_hyperparams,
+    task_name,
+    versions,
+    write_json,
+)
+
+PROG = "python -m baselines.train"
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap.add_argument("--algo", default="ppo", help=f"one of {', '.join(ALGOS)}")
+    ap.add_argument("--task", default="Reach-v0", help="Gymnasium id (quadmanip/Reach-v0) or short id (Reach-v0)")
+    ap.add_argument("--action-mode", default="dob", help=f"one of {', '.join(ACTION_MODES)}")
+    ap.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: hyperparams)")
+    ap.add_argument("--timesteps", type=int, default=None, help="total env steps (default: hyperparams)")
+    ap.add_argument("--time-budget-min", type=float, default=None, help="stop and save after this many minutes")
+    ap.add_argument("--remote", default=None, metavar="ADDR", help="train on a quadmanip-server at ADDR (host:port)")
+    ap.add_argument("--token", default=None, help="bearer token for --remote (default: $QUADMANIP_TOKEN)")
+    ap.add_argument("--out", required=True, type=Path, help="run directory, e.g. runs/NAME")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hyperparams", type=Path, default=HYPERPARAMS, help="TOML file of hyperparameters")
+    ap.add_argument("--checkpoint-every", type=int, default=250_000, help="env steps between checkpoints")
+    ap.add_argument("--resume", action="store_true", help="continue the run in --out")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--set", default="{}", help="env configuration overrides as a JSON object")
+    ap.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (default 1: faster than 2 for these small networks on 2 cores)")
+    return ap.parse_args(argv)
+
+
+def latest_model(out: Path) -> tuple[Path, Path | None] | None:
+    """The newest of ``model.zip`` and ``checkpoints/model_<steps>_steps.zip`` with its
+    VecNormalize statistics (if any)."""
+    cands: list[tuple[int, int, Path, Path | None]] = []  # (steps, final model first on ties, …)
+    ck = out / "checkpoints"
+    if ck.is_dir():
+        for p in ck.glob("model_*_steps.zip"):
+            m = re.fullmatch(r"model_(\d+)_steps\.zip", p.name)
+            if m:
+                vn = ck / f"model_vecnormalize_{m.group(1)}_steps.pkl"
+                cands.append((int(m.group(1)), 0, p, vn if vn.exists() else None))
+    final = out / "model.zip"
+    if final.exists():
+        import json
+
+        summary = out / "train_summary.json"
+        steps = int(json.loads(summary.read_text()).get("num_timesteps", 0)) if summary.exists() else 1 << 62
+        vn = out / "vecnormalize.pkl"
+        cands.append((steps, 1, final, vn if vn.exists() else None))
+    if not cands:
+        return None
+    _, _, p, vn = max(cands, key=lambda c: (c[0], c[1]))
+    return p, vn
+
+
+def make_env(args: argparse.Namespace, task: str, mode: str, num_envs: int, env_cfg: dict[str, Any]):
+    if args.remote:
+        from quadmanip.remote import make_sb3_vec_env as remote_vec
+
+        token = args.token or os.environ.get("QUADMANIP_TOKEN")
+        return remote_vec(args.remote, task, num_envs=num_envs, action_mode=mode, seed=args.seed, token=token, **env_cfg)
+    from quadmanip.sb3 import make_vec_env
+
+    # One env thread: the batch step is ~1 % of the time, torch uses the cores.
+    return make_vec_env(task, num_envs=num_envs, action_mode=mode, seed=args.seed, threads=1, **env_cfg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return cli_main(PROG, parse_args, run, argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    task = task_name(args.task)
+    mode = action_mode(args.action_mode)
+    hp = load_hyperparams(args.algo, task, mode, args.hyperparams)
+    cli_env = json_object("--set", args.set)
+    hp_envs, hp_steps = hp.pop("num_envs", 16), hp.pop("timesteps", 1_000_000)
+    num_envs = int(args.num_envs if args.num_envs is not None else hp_envs)
+    timesteps = int(args.timesteps if args.timesteps is not None else hp_steps)
+    normalize = bool(hp.pop("normalize", True))
+    norm_reward = bool(hp.pop("norm_reward", True))
+    env_cfg = {**hp.pop("env", {}), **cli_env}
+    if num_envs < 1:
+        raise UsageError(f"--num-envs: must be >= 1, got {num_envs}")
+    if timesteps < 1:
+        raise UsageError(f"--timesteps: must be >= 1, got {timesteps}")
+    if args.checkpoint_every < 1:
+        raise UsageError(f"--checkpoint-every: must be >= 1, got {args.checkpoint_every}")
+    out: Path = args.out
+    resume_from = None
+    if args.resume:
+        resume_from = latest_model(out)
+        if resume_from is None:
+            raise UsageError(f"--resume: no model.zip or checkpoint in {out}")
+    elif (out / "model.zip").exists():
+        raise UsageError(f"--out: {out} already holds a trained model (use --resume to continue it, or another --out)")
+
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    if args.torch_threads < 1:
+        raise UsageError(f"--torch-threads: must be >= 1, got {args.torch_threads}")
+    torch.set_num_threads(args.torch_threads)
+    algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
+    shaping = hp.pop("shaping", None)
+    bc = hp.pop("bc", None)
+    venv = VecMonitor(make_env(args, task, mode, num_envs, env_cfg))
+    if shaping:
+        from .shaping import PrecisionBonus
+
+        max_steps = int(venv.unwrapped._spec["max_steps"])
+        try:
+            venv = PrecisionBonus(venv, max_steps=max_steps, **shaping)
+        except (TypeError, ValueError) as e:
+            raise UsageError(f"--hyperparams: bad `shaping` table: {e}") from None
+    if normalize:
+        if resume_from is not None and resume_from[1] is not None:
+            venv = VecNormalize.load(str(resume_from[1]), venv)
+            venv.training = True
+        else:
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, clip_obs=10.0, gamma=hp.get("gamma", 0.99))
+
+    out.mkdir(parents=True, exist_ok=True)
+    spec = venv.unwrapped._spec
+    config = {
+        "algo": args.algo,
+        "task": task,
+        "action_mode": mode,
+        "num_envs": num_envs,
+        "timesteps": timesteps,
+        "seed": args.seed,
+        "normalize": normalize,
+        "remote": args.remote,
+        "env_config": env_cfg,
+        "hyperparams": hp,
+        "shaping": shaping,
+        "bc": bc,
+        "hyperparams_file": str(args.hyperparams),
+        "time_budget_min": args.time_budget_min,
+        "checkpoint_every": args.checkpoint_every,
+        "env_spec": spec,
+        "versions": versions(),
+        "argv": sys.argv,
+    }
+    write_json(out / "config.json", config)
+
+    if resume_from is not None:
+        model = algo_cls.load(str(resume_from[0]), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        print(f"resuming from {resume_from[0]} at {model.num_timesteps} steps")
+    else:
+        kwargs = dict(hp)
+        model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
+
+    t0 = time.monotonic()
+    start_steps = model.num_timesteps
+    bc_summary = None
+    if bc and resume_from is None:
+        from .bc import warm_start
+
+        if args.algo != "ppo":
+            raise UsageError("--hyperparams: the `bc` warm start is implemented for ppo only")
+        try:
+            bc_summary = warm_start(model, venv, **bc)
+        except TypeError as e:
+            raise UsageError(f"--hyperparams: bad `bc` table: {e}") from None
+
+    class TimeBudget(BaseCallback):
+        """Stops training when the wall-clock budget is used up."""
+
+        def _on_step(self) -> bool:
+            if args.time_budget_min is None:
+                return True
+            return (time.monotonic() - t0) < 60.0 * args.time_budget_min
+
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(1, args.checkpoint_every // num_envs),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=normalize,
+            ),
+            TimeBudget(),
+        ]
+    )
+    remaining = max(0, timesteps - model.num_timesteps)
+    model.learn(
+        total_timesteps=remaining,
+        callback=callbacks,
+        progress_bar=not args.no_progress,
+        reset_num_timesteps=resume_from is None,
+        tb_log_name=f"{args.algo}",
+    )
+    wall = time.monotonic() - t0
+    model.save(str(out / "model.zip"))
+    if normalize:
+        venv.save(str(out / "vecnormalize.pkl"))
+    done = model.num_timesteps - start_steps
+    summary = {
+        "num_timesteps": int(model.num_timesteps),
+        "steps_this_run": int(done),
+        "wall_seconds": wall,
+        "steps_per_second": done / wall if wall > 0 else None,
+        "stopped_by_time_budget": bool(args.time_budget_min is not None and model.num_timesteps < timesteps),
+        "behaviour_cloning": bc_summary,
+    }
+    write_json(out / "train_summary.json", summary)
+    venv.close()
+    print(
+        f"trained {args.algo} on {task} ({mode}) for {model.num_timesteps} steps "
+        f"({done / max(wall, 1e-9):.0f} steps/s, {wall / 60:.1f} min); saved {out / 'model.zip'}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

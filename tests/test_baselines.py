@@ -1,0 +1,142 @@
+"""The baselines CLIs end to end: argument errors, a short training run (in-process, resumed,
+and over a real gRPC server), evaluation of what it wrote, and the paper reproduction."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(module: str, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", f"baselines.{module}", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.mark.parametrize(
+    "module,args,needle",
+    [
+        ("train", ["--task", "Hover-v9", "--out", "{tmp}/x"], "--task: unknown task 'Hover-v9'"),
+        ("train", ["--algo", "dqn", "--out", "{tmp}/x"], "--algo: unknown algorithm 'dqn'"),
+        ("train", ["--action-mode", "torque", "--out", "{tmp}/x"], "--action-mode: unknown action mode 'torque'"),
+        ("train", ["--resume", "--out", "{tmp}/empty"], "--resume: no model.zip or checkpoint"),
+        ("train", ["--hyperparams", "{tmp}/none.toml", "--out", "{tmp}/x"], "--hyperparams: no such file"),
+        ("train", ["--set", "[1]", "--out", "{tmp}/x"], "--set: must be a JSON object"),
+        ("train", ["--num-envs", "0", "--out", "{tmp}/x"], "--num-envs: must be >= 1"),
+        ("evaluate", ["--task", "quadmanip/Nope-v0"], "--task: unknown task 'quadmanip/Nope-v0'"),
+        ("evaluate", ["--policy", "{tmp}/missing/model.zip"], "is neither dob, dob:MODE, fmrlc nor an existing model.zip"),
+        ("evaluate", ["--policy", "dob:fly"], "--policy: unknown action mode 'fly' in 'dob:fly'"),
+        ("evaluate", ["--policy", "fmrlc:dob"], "FMRLC tracks set points"),
+        ("evaluate", ["--episodes", "0"], "--episodes: must be in 1..=10000"),
+        ("paper", ["--out", "{tmp}/p", "--seed", "-1"], "--seed: must be >= 0"),
+    ],
+)
+def test_argument_errors_are_named(tmp_path, module, args, needle):
+    r = cli(module, *[a.replace("{tmp}", str(tmp_path)) for a in args])
+    assert r.returncode == 2, r.stderr
+    assert needle in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_a_corrupt_model_is_a_clear_error(tmp_path):
+    run = tmp_path / "bad"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"not a zip")
+    (run / "config.json").write_text(json.dumps({"task": "Reach-v0", "action_mode": "dob", "algo": "ppo"}))
+    r = cli("evaluate", "--policy", str(run), "--episodes", "2")
+    assert r.returncode == 2 and "cannot load" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = cli("evaluate", "--policy", str(run), "--task", "PickPlace-v0", "--episodes", "2")
+    assert r.returncode == 2 and "was trained on 'Reach-v0'" in r.stderr, r.stderr
+
+
+def test_train_resume_and_evaluate_in_process(tmp_path):
+    out = tmp_path / "run"
+    common = ["--task", "quadmanip/Reach-v0", "--num-envs", "4", "--checkpoint-every", "2048", "--no-progress", "--out", str(out)]
+    r = cli("train", *common, "--timesteps", "2048")
+    assert r.returncode == 0, r.stderr
+    for f in ("model.zip", "vecnormalize.pkl", "config.json", "train_summary.json"):
+        assert (out / f).is_file(), f
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    assert list((out / "tb").iterdir())
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["task"] == "Reach-v0" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] > 0
+    first = json.loads((out / "train_summary.json").read_text())["num_timesteps"]
+    # A second run into the same directory refuses, a resumed one continues.
+    r = cli("train", *common, "--timesteps", "4096")
+    assert r.returncode == 2 and "--resume" in r.stderr
+    r = cli("train", *common, "--timesteps", "4096", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert f"resuming from {out / 'model.zip'} at {first} steps" in r.stdout
+    assert json.loads((out / "train_summary.json").read_text())["num_timesteps"] >= 4096
+
+    ev = tmp_path / "eval"
+    r = cli("evaluate", "--policy", str(out), "--policy", "dob", "--policy", "fmrlc", "--episodes", "3", "--json", "--out", str(ev))
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)["results"]
+    assert [x["spec"] for x in res] == [str(out), "dob", "fmrlc"]
+    assert res[1]["success_rate"] == 1.0 and res[2]["success_rate"] == 1.0
+    assert all(x["episodes"] == 3 for x in res)
+    assert (ev / "episodes.csv").read_text().count("\n") == 1 + 9
+    assert (ev / "evaluation.png").stat().st_size > 10_000
+
+
+def test_training_over_grpc(tmp_path, server):
+    out = tmp_path / "remote"
+    r = cli(
+        "train", "--remote", server.address, "--task", "Reach-v0", "--num-envs", "4",
+        "--timesteps", "2048", "--no-progress", "--out", str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "config.json").read_text())["remote"] == server.address
+    assert json.loads((out / "train_summary.json").read_text())["num_timesteps"] >= 2048
+
+
+def test_paper_reproduction_shows_dob_tracking_and_fmrlc_chattering(tmp_path):
+    r = cli("paper", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    for f in ("fig4_joint_space.png", "fig5_task_space.png", "fig6_efforts.png", "table.md"):
+        assert (tmp_path / f).stat().st_size > 1000, f
+    t = json.loads((tmp_path / "table.json").read_text())
+    dob, fm = t["controllers"]["dob"], t["controllers"]["fmrlc"]
+    for c in (dob, fm):
+        assert c["diverged"] is None
+        assert c["events"]["pick"]["recovery_time_s"] is not None
+        assert c["events"]["release"]["recovery_time_s"] is not None
+        assert all(s["final_pos_err_mm"] < 10.0 for s in c["segments"])
+    # FMRLC's joint torques chatter more than the DOB's (the paper's Fig. 6 finding).
+    assert fm["chattering_tv_per_s"]["tau1"] > 2 * dob["chattering_tv_per_s"]["tau1"]
+    assert t["track_env"]["dob"]["success"] == 1.0
+
+
+def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
+    from baselines.common import UsageError, load_hyperparams
+
+    f = tmp_path / "hp.toml"
+    f.write_text(
+        '[ppo.default]\nn_steps = 64\ngamma = 0.9\nenv = { reward = { ori = 1.0 } }\n'
+        '[ppo."Reach-v0"]\ngamma = 0.95\nshaping = { weight = 2.0 }\n'
+        '[ppo."Reach-v0".motor]\nn_steps = 128\n'
+    )
+    dob = load_hyperparams("ppo", "Reach-v0", "dob", f)
+    motor = load_hyperparams("ppo", "Reach-v0", "motor", f)
+    assert dob == {"n_steps": 64, "gamma": 0.95, "env": {"reward": {"ori": 1.0}}, "shaping": {"weight": 2.0}}
+    assert motor["n_steps"] == 128 and motor["gamma"] == 0.95
+    assert load_hyperparams("ppo", "Track-v0", "dob", f)["gamma"] == 0.9
+    f.write_text("[ppo.default\n")
+    with pytest.raises(UsageError, match="not valid TOML"):
+        load_hyperparams("ppo", "Reach-v0", "dob", f)
+    # The shipped file parses for every algorithm, task and mode.
+    for algo in ("ppo", "sac"):
+        for task in ("Reach-v0", "PickPlace-v0", "Track-v0"):
+            for mode in ("motor", "dob", "setpoint"):
+                assert load_hyperparams(algo, task, mode)
