@@ -23,8 +23,9 @@ toolchain:
 build: toolchain
 	$(CARGO) build --release --bin quadmanip
 
-# The main job (README): the paper's DOB-vs-FMRLC reproduction, a PPO policy trained on
-# Reach-v0 (dob mode) for DEMO_MINUTES, and the learned-vs-DOB-vs-FMRLC evaluation on 100
+# The main job (README): the paper's DOB-vs-FMRLC reproduction, an SB3 PPO policy trained on
+# Reach-v0 (dob mode) with the shipped hyperparameters (a DAgger warm start on the DOB's
+# reference action; at most DEMO_MINUTES), and the learned-vs-DOB-vs-FMRLC evaluation on 100
 # fixed-seed episodes. Everything lands under $(RESULTS)/.
 DEMO_MINUTES ?= 10
 demo: build python
@@ -36,7 +37,7 @@ demo: build python
 	$(BIN) gains --gains paper
 	$(BIN) paper --controller dob --gains paper --noise on --seed 0 --out $(RESULTS)/paper-dob-table1 | tail -4
 	@echo
-	@echo "== 3. PPO on Reach-v0 (dob mode), $(DEMO_MINUTES) min of training on this machine =="
+	@echo "== 3. training on Reach-v0 (dob mode), shipped hyperparameters, at most $(DEMO_MINUTES) min =="
 	rm -rf $(RESULTS)/runs/reach-ppo-demo
 	$(VPY) -m baselines.train --algo ppo --task Reach-v0 --action-mode dob \
 		--time-budget-min $(DEMO_MINUTES) --out $(RESULTS)/runs/reach-ppo-demo

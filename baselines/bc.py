@@ -71,3 +71,18 @@ def warm_start(model, venv, *, rounds: int = 4, steps_per_round: int = 50_000, e
             policy.log_std.fill_(float(log_std))
     model.num_timesteps += steps
     return {"steps": steps, "samples": int(sum(len(a) for a in xs)), "imitation_mse": loss_v, "seconds": time.monotonic() - t0}
+
+
+def actor_parameters(policy):
+    """The parameters that define the action distribution (not the value function)."""
+    params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    if isinstance(getattr(policy, "log_std", None), torch.nn.Parameter):
+        params.append(policy.log_std)
+    return params
+
+
+def set_actor_frozen(policy, frozen: bool) -> None:
+    """Freezes (or unfreezes) the actor so PPO updates fit only the critic: after a warm start
+    the value function knows nothing yet, and its first advantages would undo the cloning."""
+    for p in actor_parameters(policy):
+        p.requires_grad_(not frozen)

@@ -192,10 +192,25 @@ def run(args: argparse.Namespace) -> int:
 
         if args.algo != "ppo":
             raise UsageError("--hyperparams: the `bc` warm start is implemented for ppo only")
+        bc_args = dict(bc)
+        critic_warmup = int(bc_args.pop("critic_warmup", 0))
+        freeze_norm = bool(bc_args.pop("freeze_normalization", True))
         try:
-            bc_summary = warm_start(model, venv, **bc)
+            bc_summary = warm_start(model, venv, **bc_args)
         except TypeError as e:
             raise UsageError(f"--hyperparams: bad `bc` table: {e}") from None
+        if normalize and freeze_norm:
+            # The cloned weights act on observations normalised with these statistics; if
+            # they kept drifting while PPO changes the state distribution, the inputs the
+            # policy was fit on would shift under it.
+            venv.training = False
+        if critic_warmup > 0:
+            from .bc import set_actor_frozen
+
+            set_actor_frozen(model.policy, True)
+            model.learn(total_timesteps=critic_warmup, reset_num_timesteps=False, tb_log_name=args.algo)
+            set_actor_frozen(model.policy, False)
+            bc_summary["critic_warmup_steps"] = critic_warmup
 
     class TimeBudget(BaseCallback):
         """Stops training when the wall-clock budget is used up."""
@@ -217,13 +232,15 @@ def run(args: argparse.Namespace) -> int:
         ]
     )
     remaining = max(0, timesteps - model.num_timesteps)
-    model.learn(
-        total_timesteps=remaining,
-        callback=callbacks,
-        progress_bar=not args.no_progress,
-        reset_num_timesteps=resume_from is None,
-        tb_log_name=f"{args.algo}",
-    )
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            progress_bar=not args.no_progress,
+            # A warm start counts its steps, so PPO continues from there.
+            reset_num_timesteps=resume_from is None and bc_summary is None,
+            tb_log_name=f"{args.algo}",
+        )
     wall = time.monotonic() - t0
     model.save(str(out / "model.zip"))
     if normalize:

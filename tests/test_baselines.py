@@ -59,9 +59,27 @@ def test_a_corrupt_model_is_a_clear_error(tmp_path):
     assert r.returncode == 2 and "was trained on 'Reach-v0'" in r.stderr, r.stderr
 
 
+def small_hyperparams(tmp_path: Path) -> Path:
+    """The shipped Reach-v0 recipe (DAgger warm start, shaping, PPO) at a size for tests."""
+    f = tmp_path / "hp.toml"
+    f.write_text(
+        (ROOT / "baselines" / "hyperparams.toml").read_text()
+        .replace("steps_per_round = 100_000", "steps_per_round = 512")
+        .replace("rounds = 8", "rounds = 2")
+        .replace("epochs = 20", "epochs = 2")
+        .replace("n_steps = 256", "n_steps = 128")
+        .replace("batch_size = 1024", "batch_size = 256")
+    )
+    return f
+
+
 def test_train_resume_and_evaluate_in_process(tmp_path):
     out = tmp_path / "run"
-    common = ["--task", "quadmanip/Reach-v0", "--num-envs", "4", "--checkpoint-every", "2048", "--no-progress", "--out", str(out)]
+    hp = small_hyperparams(tmp_path)
+    common = [
+        "--task", "quadmanip/Reach-v0", "--num-envs", "4", "--checkpoint-every", "512", "--no-progress",
+        "--hyperparams", str(hp), "--out", str(out),
+    ]
     r = cli("train", *common, "--timesteps", "2048")
     assert r.returncode == 0, r.stderr
     for f in ("model.zip", "vecnormalize.pkl", "config.json", "train_summary.json"):
@@ -69,8 +87,13 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert list((out / "tb").iterdir())
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["task"] == "Reach-v0" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] > 0
-    first = json.loads((out / "train_summary.json").read_text())["num_timesteps"]
+    assert cfg["task"] == "Reach-v0" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] == 128
+    assert cfg["env_config"]["actions"]["acc_scale"][0] == 1.5 and cfg["bc"]["rounds"] == 2
+    summary = json.loads((out / "train_summary.json").read_text())
+    # The warm start's 2 x 512 steps count, and PPO continues from them.
+    assert summary["behaviour_cloning"]["steps"] == 1024 and "behaviour cloning: round 2/2" in r.stdout
+    first = summary["num_timesteps"]
+    assert first >= 2048
     # A second run into the same directory refuses, a resumed one continues.
     r = cli("train", *common, "--timesteps", "4096")
     assert r.returncode == 2 and "--resume" in r.stderr
@@ -94,7 +117,7 @@ def test_training_over_grpc(tmp_path, server):
     out = tmp_path / "remote"
     r = cli(
         "train", "--remote", server.address, "--task", "Reach-v0", "--num-envs", "4",
-        "--timesteps", "2048", "--no-progress", "--out", str(out),
+        "--timesteps", "2048", "--no-progress", "--hyperparams", str(small_hyperparams(tmp_path)), "--out", str(out),
     )
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "config.json").read_text())["remote"] == server.address
