@@ -137,7 +137,13 @@ def run(args: argparse.Namespace) -> int:
     algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
     shaping = hp.pop("shaping", None)
     bc = hp.pop("bc", None)
-    venv = VecMonitor(make_env(args, task, mode, num_envs, env_cfg))
+    import quadmanip
+
+    try:
+        venv = VecMonitor(make_env(args, task, mode, num_envs, env_cfg))
+    except quadmanip.QuadmanipError as e:
+        where = f"--remote {args.remote}" if args.remote else "--set / hyperparams `env`"
+        raise UsageError(f"{where}: {e}") from None
     if shaping:
         from .shaping import PrecisionBonus
 

@@ -33,6 +33,8 @@ def cli(module: str, *args: str, timeout: float = 600) -> subprocess.CompletedPr
         ("train", ["--hyperparams", "{tmp}/none.toml", "--out", "{tmp}/x"], "--hyperparams: no such file"),
         ("train", ["--set", "[1]", "--out", "{tmp}/x"], "--set: must be a JSON object"),
         ("train", ["--num-envs", "0", "--out", "{tmp}/x"], "--num-envs: must be >= 1"),
+        ("train", ["--set", '{"reach": {"pos_tolx": 1}}', "--out", "{tmp}/x"], "reach.pos_tolx"),
+        ("train", ["--remote", "127.0.0.1:1", "--out", "{tmp}/x"], "--remote 127.0.0.1:1"),
         ("evaluate", ["--task", "quadmanip/Nope-v0"], "--task: unknown task 'quadmanip/Nope-v0'"),
         ("evaluate", ["--policy", "{tmp}/missing/model.zip"], "is neither dob, dob:MODE, fmrlc nor an existing model.zip"),
         ("evaluate", ["--policy", "dob:fly"], "--policy: unknown action mode 'fly' in 'dob:fly'"),
