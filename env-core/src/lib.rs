@@ -9,7 +9,8 @@
 //! - [`kinematics`]: FK/IK, eqs. (1)–(13);
 //! - [`dynamics`]: floating-base RNEA / CRBA / forward dynamics and RK4, eq. (14);
 //! - [`sim`]: the simulator (payload pick/release, motor lag, divergence checks);
-//! - [`control`]: quintic trajectories, the DOB controller (eqs. 15–21), the mixer;
+//! - [`control`]: quintic trajectories, the DOB controller (eqs. 15–21), FMRLC (the paper's
+//!   comparison controller), the mixer;
 //! - [`scenario`]: the paper's §5 pick/release scenario and its summary;
 //! - [`task`], [`env`], [`batch`]: the RL tasks, one environment, and the vectorised batch.
 //!

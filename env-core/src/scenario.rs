@@ -5,7 +5,8 @@
 //!
 //! Each segment's end-effector target goes through the IK (eqs. 6–13) to a ζ set point, and
 //! a quintic trajectory (§4) leads from the previous set point to it. The DOB controller
-//! (eqs. 15–21) and the physics both run at 1 kHz by default.
+//! (eqs. 15–21) — or FMRLC, the paper's comparison ([`run_controller`]) — and the physics both
+//! run at 1 kHz by default.
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_3, FRAC_PI_4, PI};
 use std::io::Write;
