@@ -304,7 +304,8 @@ async fn streaming_steps_in_order_and_a_dead_client_frees_its_session() {
     }
     for _ in 0..10 {
         let r = out.message().await.unwrap().unwrap();
-        assert_eq!(r.obs.unwrap().shape, vec![3, 46]);
+        let od = (quadmanip_core::env::OBS_BASE + 6) as u64;
+        assert_eq!(r.obs.unwrap().shape, vec![3, od]);
     }
     // The client dies mid-stream: its session is freed.
     drop(tx);
