@@ -317,16 +317,7 @@ impl DobController {
                 gl[zi[k]],
             )
         });
-        let si = [4usize, 3];
-        let sigma = std::array::from_fn(|k| {
-            DobChannel::new(
-                gains.mn_sigma[k],
-                gains.g_sigma[k],
-                gains.gv_sigma[k],
-                q_meas[si[k]],
-                gl[si[k]],
-            )
-        });
+        let sigma = sigma_channels(&gains, q_meas, &gl);
         Ok(Self {
             gains,
             zeta,
@@ -337,23 +328,12 @@ impl DobController {
 
     /// ζ of a measurement, with ψ unwrapped continuously from the previous call.
     fn measured_zeta(&mut self, q: &[f64; 8]) -> [f64; 6] {
-        self.psi_unwrapped += wrap_angle(q[5] - self.psi_unwrapped);
-        [q[0], q[1], q[2], self.psi_unwrapped, q[6], q[7]]
+        unwrapped_zeta(&mut self.psi_unwrapped, q)
     }
 
     /// Velocity estimates in the paper's order `[Ẋ, Ẏ, Ż, φ̇, θ̇, ψ̇, θ̇1, θ̇2]`.
     pub fn velocity_estimates(&self) -> [f64; 8] {
-        let z = self.zeta_velocity();
-        [
-            z[0],
-            z[1],
-            z[2],
-            self.sigma[1].velocity(),
-            self.sigma[0].velocity(),
-            z[3],
-            z[4],
-            z[5],
-        ]
+        paper_order_velocities(&self.zeta_velocity(), &self.sigma)
     }
 
     /// The current velocity estimates of ζ.
@@ -416,6 +396,45 @@ impl DobController {
         out.qdd_des_zeta = *qdd_des;
         out
     }
+}
+
+/// The σ channels `[θ, φ]` of `gains` at rest at `q_meas`, their disturbance estimates at the
+/// gravity load `gl` (paper coordinates). Shared by the ζ controllers.
+pub(crate) fn sigma_channels(
+    gains: &DobGains,
+    q_meas: &[f64; 8],
+    gl: &[f64; 8],
+) -> [DobChannel; 2] {
+    let si = [4usize, 3];
+    std::array::from_fn(|k| {
+        DobChannel::new(
+            gains.mn_sigma[k],
+            gains.g_sigma[k],
+            gains.gv_sigma[k],
+            q_meas[si[k]],
+            gl[si[k]],
+        )
+    })
+}
+
+/// ζ of a measurement `q`, with ψ unwrapped continuously from `psi_unwrapped` (updated).
+pub(crate) fn unwrapped_zeta(psi_unwrapped: &mut f64, q: &[f64; 8]) -> [f64; 6] {
+    *psi_unwrapped += wrap_angle(q[5] - *psi_unwrapped);
+    [q[0], q[1], q[2], *psi_unwrapped, q[6], q[7]]
+}
+
+/// ζ and σ velocity estimates in the paper's order `[Ẋ, Ẏ, Ż, φ̇, θ̇, ψ̇, θ̇1, θ̇2]`.
+pub(crate) fn paper_order_velocities(zeta: &[f64; 6], sigma: &[DobChannel; 2]) -> [f64; 8] {
+    [
+        zeta[0],
+        zeta[1],
+        zeta[2],
+        sigma[1].velocity(),
+        sigma[0].velocity(),
+        zeta[3],
+        zeta[4],
+        zeta[5],
+    ]
 }
 
 /// The σ stages shared by the ζ controllers (DOB and FMRLC): eq. (17) σ references from

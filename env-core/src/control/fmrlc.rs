@@ -30,7 +30,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::dob::{DobChannel, DobGains, DobOutput, gravity_load_paper, sigma_loop_and_mix};
+use super::dob::{
+    DobChannel, DobGains, DobOutput, gravity_load_paper, paper_order_velocities, sigma_channels,
+    sigma_loop_and_mix, unwrapped_zeta,
+};
 use crate::error::{Error, Result};
 use crate::kinematics::wrap_angle;
 use crate::model::Model;
@@ -301,17 +304,7 @@ impl FmrlcController {
         let zi = [0usize, 1, 2, 5, 6, 7];
         let zeta = std::array::from_fn(|k| FmrlcChannel::new(&gains, k, q_meas[zi[k]]));
         let gl = gravity_load_paper(model, 0.0, q_meas);
-        let s = &gains.sigma;
-        let si = [4usize, 3];
-        let sigma = std::array::from_fn(|k| {
-            DobChannel::new(
-                s.mn_sigma[k],
-                s.g_sigma[k],
-                s.gv_sigma[k],
-                q_meas[si[k]],
-                gl[si[k]],
-            )
-        });
+        let sigma = sigma_channels(&gains.sigma, q_meas, &gl);
         Ok(Self {
             gains,
             zeta,
@@ -327,17 +320,7 @@ impl FmrlcController {
 
     /// Velocity estimates in the paper's order `[Ẋ, Ẏ, Ż, φ̇, θ̇, ψ̇, θ̇1, θ̇2]`.
     pub fn velocity_estimates(&self) -> [f64; 8] {
-        let z = self.zeta_velocity();
-        [
-            z[0],
-            z[1],
-            z[2],
-            self.sigma[1].velocity(),
-            self.sigma[0].velocity(),
-            z[3],
-            z[4],
-            z[5],
-        ]
+        paper_order_velocities(&self.zeta_velocity(), &self.sigma)
     }
 
     /// The current velocity estimates of ζ.
@@ -354,15 +337,7 @@ impl FmrlcController {
         zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
         dt: f64,
     ) -> DobOutput {
-        self.psi_unwrapped += wrap_angle(q_meas[5] - self.psi_unwrapped);
-        let zeta = [
-            q_meas[0],
-            q_meas[1],
-            q_meas[2],
-            self.psi_unwrapped,
-            q_meas[6],
-            q_meas[7],
-        ];
+        let zeta = unwrapped_zeta(&mut self.psi_unwrapped, q_meas);
         let gl = gravity_load_paper(model, 0.0, q_meas);
         let gi = [0usize, 1, 2, 5, 6, 7];
         let mut qdd = [0.0; 6];
