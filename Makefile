@@ -25,7 +25,8 @@ build: toolchain
 
 # The main job (README): the paper's DOB-vs-FMRLC reproduction, an SB3 PPO policy trained on
 # Reach-v0 (dob mode) with the shipped hyperparameters (a DAgger warm start on the DOB's
-# reference action; at most DEMO_MINUTES), and the learned-vs-DOB-vs-FMRLC evaluation on 100
+# reference action, then PPO with the kickstarting teacher term; about 6 min, at most
+# DEMO_MINUTES), and the learned-vs-DOB-vs-FMRLC evaluation on 100
 # fixed-seed episodes. Everything lands under $(RESULTS)/.
 DEMO_MINUTES ?= 10
 demo: build python

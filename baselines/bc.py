@@ -4,7 +4,8 @@ Every quadmanip env computes the analytic DOB controller's action for the state 
 sees (``reference_actions()``). ``warm_start`` fits the policy's action mean to it by DAgger
 (Ross et al., 2011): round 0 rolls out the reference itself, later rounds roll out the current
 policy and label the states it visits with the reference, and the policy is refit on
-everything collected so far. RL (PPO) then optimises the task reward from there. The steps
+everything collected so far. PPO then optimises the task reward from there (in the shipped
+recipe with the teacher term of ``kickstart.py``, which keeps it from undoing the clone). The steps
 spent here count as training steps (``model.num_timesteps``) and wall time.
 """
 

@@ -9,11 +9,16 @@ package versions), ``checkpoints/`` every ``--checkpoint-every`` steps, TensorBo
 ``tb/`` and ``train_summary.json`` (steps, wall time, throughput). ``--resume`` continues the
 run in ``--out`` from its latest model or checkpoint up to ``--timesteps`` in total.
 ``--time-budget-min`` stops cleanly (and saves) when the wall-clock budget is used up.
+
+The shipped PPO recipe (``hyperparams.toml``) is a DAgger warm start (``bc.py``), a critic
+warm-up, then PPO with the kickstarting teacher term (``kickstart.py``); a hyperparameter
+table without ``bc`` and ``kickstart`` is plain SB3 PPO.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import sys
@@ -72,8 +77,6 @@ def latest_model(out: Path) -> tuple[Path, Path | None] | None:
                 cands.append((int(m.group(1)), 0, p, vn if vn.exists() else None))
     final = out / "model.zip"
     if final.exists():
-        import json
-
         summary = out / "train_summary.json"
         steps = int(json.loads(summary.read_text()).get("num_timesteps", 0)) if summary.exists() else 1 << 62
         vn = out / "vecnormalize.pkl"
@@ -137,6 +140,19 @@ def run(args: argparse.Namespace) -> int:
     algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
     shaping = hp.pop("shaping", None)
     bc = hp.pop("bc", None)
+    kickstart = hp.pop("kickstart", None)
+    if resume_from is not None and (out / "config.json").exists():
+        # A resumed run continues the algorithm it was trained with (its hyperparameters
+        # come from the saved model, not from --hyperparams).
+        kickstart = json.loads((out / "config.json").read_text()).get("kickstart")
+    if kickstart is not None:
+        if args.algo != "ppo":
+            raise UsageError("--hyperparams: the `kickstart` teacher term is implemented for ppo only")
+        if not isinstance(kickstart, dict) or set(kickstart) - {"coef", "final", "anneal"}:
+            raise UsageError(f"--hyperparams: bad `kickstart` table {kickstart!r} (keys: coef, final, anneal)")
+        from .kickstart import KickstartPPO
+
+        algo_cls = KickstartPPO
     import quadmanip
 
     try:
@@ -174,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         "hyperparams": hp,
         "shaping": shaping,
         "bc": bc,
+        "kickstart": kickstart,
         "hyperparams_file": str(args.hyperparams),
         "time_budget_min": args.time_budget_min,
         "checkpoint_every": args.checkpoint_every,
@@ -188,7 +205,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"resuming from {resume_from[0]} at {model.num_timesteps} steps")
     else:
         kwargs = dict(hp)
-        model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
+        if kickstart is not None:
+            kwargs.update({f"kickstart_{k}": v for k, v in kickstart.items()})
+        try:
+            model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
+        except ValueError as e:
+            raise UsageError(f"--hyperparams: {e}") from None
+    if kickstart is not None:
+        from .kickstart import teacher_of
+
+        model.set_teacher(teacher_of(venv))
 
     t0 = time.monotonic()
     start_steps = model.num_timesteps

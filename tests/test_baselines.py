@@ -71,6 +71,7 @@ def small_hyperparams(tmp_path: Path) -> Path:
         .replace("epochs = 20", "epochs = 2")
         .replace("n_steps = 256", "n_steps = 128")
         .replace("batch_size = 1024", "batch_size = 256")
+        .replace("critic_warmup = 200_000", "critic_warmup = 512")
     )
     return f
 
@@ -91,6 +92,7 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["task"] == "Reach-v0" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] == 128
     assert cfg["env_config"]["actions"]["acc_scale"][0] == 1.5 and cfg["bc"]["rounds"] == 2
+    assert cfg["kickstart"]["coef"] > 0  # PPO with the teacher term
     summary = json.loads((out / "train_summary.json").read_text())
     # The warm start's 2 x 512 steps count, and PPO continues from them.
     assert summary["behaviour_cloning"]["steps"] == 1024 and "behaviour cloning: round 2/2" in r.stdout
@@ -103,6 +105,13 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     assert r.returncode == 0, r.stderr
     assert f"resuming from {out / 'model.zip'} at {first} steps" in r.stdout
     assert json.loads((out / "train_summary.json").read_text())["num_timesteps"] >= 4096
+    # Resumed from a model file, even with a hyperparameter file without the teacher term,
+    # the run goes on as the KickstartPPO it was.
+    plain = tmp_path / "plain.toml"
+    plain.write_text(hp.read_text().replace("kickstart = {", "# kickstart = {"))
+    r = cli("train", *common[:-4], "--hyperparams", str(plain), "--out", str(out), "--timesteps", "6144", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "config.json").read_text())["kickstart"] == cfg["kickstart"]
 
     ev = tmp_path / "eval"
     r = cli("evaluate", "--policy", str(out), "--policy", "dob", "--policy", "fmrlc", "--episodes", "3", "--json", "--out", str(ev))
@@ -165,3 +174,20 @@ def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
         for task in ("Reach-v0", "PickPlace-v0", "Track-v0"):
             for mode in ("motor", "dob", "setpoint"):
                 assert load_hyperparams(algo, task, mode)
+
+
+@pytest.mark.parametrize(
+    "table,needle",
+    [
+        ("[ppo.default]\nkickstart = { coeff = 1.0 }\n", "bad `kickstart` table"),
+        ("[ppo.default]\nkickstart = { coef = -1.0 }\n", "kickstart_coef and kickstart_final must be finite and >= 0"),
+        ("[ppo.default]\nkickstart = { coef = 1.0, anneal = 2.0 }\n", "kickstart_anneal must be in (0, 1]"),
+        ("[sac.default]\nkickstart = { coef = 1.0 }\n", "implemented for ppo only"),
+    ],
+)
+def test_a_bad_kickstart_table_is_named(tmp_path, table, needle):
+    f = tmp_path / "hp.toml"
+    f.write_text(table)
+    algo = "sac" if table.startswith("[sac") else "ppo"
+    r = cli("train", "--algo", algo, "--hyperparams", str(f), "--timesteps", "64", "--no-progress", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
