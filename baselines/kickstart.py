@@ -34,7 +34,7 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
 
@@ -90,9 +90,7 @@ def teacher_of(venv: VecEnv) -> Callable[[], np.ndarray]:
     """The reference-action function of the quadmanip VecEnv under ``venv``'s wrappers
     (VecMonitor, VecNormalize, the shaping): wrappers change observations and rewards, not
     the state the reference is computed from."""
-    base = venv
-    while isinstance(base, VecEnvWrapper):
-        base = base.venv
+    base = venv.unwrapped
     fn = getattr(base, "reference_actions", None)
     if fn is None:
         raise TypeError(f"kickstart: {type(base).__name__} has no reference_actions() (not a quadmanip VecEnv)")
