@@ -307,16 +307,12 @@ impl DobController {
             return Err(Error::input("q_meas", "contains a non-finite value"));
         }
         let gl = gravity_load_paper(model, payload_kg, q_meas);
-        let zi = [0usize, 1, 2, 5, 6, 7];
-        let zeta = std::array::from_fn(|k| {
-            DobChannel::new(
-                gains.mn_zeta[k],
-                gains.g_zeta[k],
-                gains.gv_zeta[k],
-                q_meas[zi[k]],
-                gl[zi[k]],
-            )
-        });
+        let zeta = channels_at_rest(
+            [&gains.mn_zeta, &gains.g_zeta, &gains.gv_zeta],
+            [0, 1, 2, 5, 6, 7],
+            q_meas,
+            &gl,
+        );
         let sigma = sigma_channels(&gains, q_meas, &gl);
         Ok(Self {
             gains,
@@ -405,16 +401,23 @@ pub(crate) fn sigma_channels(
     q_meas: &[f64; 8],
     gl: &[f64; 8],
 ) -> [DobChannel; 2] {
-    let si = [4usize, 3];
-    std::array::from_fn(|k| {
-        DobChannel::new(
-            gains.mn_sigma[k],
-            gains.g_sigma[k],
-            gains.gv_sigma[k],
-            q_meas[si[k]],
-            gl[si[k]],
-        )
-    })
+    channels_at_rest(
+        [&gains.mn_sigma, &gains.g_sigma, &gains.gv_sigma],
+        [4, 3],
+        q_meas,
+        gl,
+    )
+}
+
+/// `N` DOB channels with gains `[M_n, g, g_v]`, channel `k` on paper coordinate `idx[k]`, at
+/// rest at `q_meas` with the disturbance estimate at the gravity load `gl`.
+fn channels_at_rest<const N: usize>(
+    [mn, g, gv]: [&[f64; N]; 3],
+    idx: [usize; N],
+    q_meas: &[f64; 8],
+    gl: &[f64; 8],
+) -> [DobChannel; N] {
+    std::array::from_fn(|k| DobChannel::new(mn[k], g[k], gv[k], q_meas[idx[k]], gl[idx[k]]))
 }
 
 /// ζ of a measurement `q`, with ψ unwrapped continuously from `psi_unwrapped` (updated).
