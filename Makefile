@@ -24,7 +24,7 @@ build: toolchain
 	$(CARGO) build --release --bin quadmanip
 
 # The main job (README): the paper's DOB-vs-FMRLC reproduction, an SB3 PPO policy trained on
-# Reach-v0 (dob mode) with the shipped hyperparameters (a DAgger warm start on the DOB's
+# Reach-v1 (dob mode) with the shipped hyperparameters (a DAgger warm start on the DOB's
 # reference action, then PPO with the kickstarting teacher term; about 6 min, at most
 # DEMO_MINUTES), and the learned-vs-DOB-vs-FMRLC evaluation on 100
 # fixed-seed episodes. Everything lands under $(RESULTS)/.
@@ -38,13 +38,13 @@ demo: build python
 	$(BIN) gains --gains paper
 	$(BIN) paper --controller dob --gains paper --noise on --seed 0 --out $(RESULTS)/paper-dob-table1 | tail -4
 	@echo
-	@echo "== 3. training on Reach-v0 (dob mode), shipped hyperparameters, at most $(DEMO_MINUTES) min =="
+	@echo "== 3. training on Reach-v1 (dob mode), shipped hyperparameters, at most $(DEMO_MINUTES) min =="
 	rm -rf $(RESULTS)/runs/reach-ppo-demo
-	$(VPY) -m baselines.train --algo ppo --task Reach-v0 --action-mode dob \
+	$(VPY) -m baselines.train --algo ppo --task Reach-v1 --action-mode dob \
 		--time-budget-min $(DEMO_MINUTES) --out $(RESULTS)/runs/reach-ppo-demo
 	@echo
 	@echo "== 4. learned vs DOB vs FMRLC, 100 fixed-seed episodes =="
-	$(VPY) -m baselines.evaluate --task Reach-v0 --episodes 100 --seed 0 \
+	$(VPY) -m baselines.evaluate --task Reach-v1 --episodes 100 --seed 0 \
 		--policy $(RESULTS)/runs/reach-ppo-demo --policy dob:dob --policy dob --policy fmrlc \
 		--out $(RESULTS)/eval-reach
 

@@ -1,6 +1,6 @@
 """Train an SB3 policy (PPO or SAC) on a quadmanip task, in-process or over gRPC.
 
-    python -m baselines.train --algo ppo --task Reach-v0 --action-mode dob \\
+    python -m baselines.train --algo ppo --task Reach-v1 --action-mode dob \\
         --num-envs 16 --timesteps 3000000 --out runs/reach-ppo [--remote 127.0.0.1:50051]
 
 Writes into ``--out``: ``model.zip`` (and ``vecnormalize.pkl`` when observations are
@@ -46,7 +46,7 @@ PROG = "python -m baselines.train"
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--algo", default="ppo", help=f"one of {', '.join(ALGOS)}")
-    ap.add_argument("--task", default="Reach-v0", help="Gymnasium id (quadmanip/Reach-v0) or short id (Reach-v0)")
+    ap.add_argument("--task", default="Reach-v1", help="Gymnasium id (quadmanip/Reach-v1) or short id (Reach-v1)")
     ap.add_argument("--action-mode", default="dob", help=f"one of {', '.join(ACTION_MODES)}")
     ap.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: hyperparams)")
     ap.add_argument("--timesteps", type=int, default=None, help="total env steps (default: hyperparams)")
@@ -114,6 +114,11 @@ def run(args: argparse.Namespace) -> int:
     normalize = bool(hp.pop("normalize", True))
     norm_reward = bool(hp.pop("norm_reward", True))
     env_cfg = {**hp.pop("env", {}), **cli_env}
+    if env_cfg.get("seed_stream", "train") != "train":
+        raise UsageError(
+            "--set: seed_stream: training draws from the 'train' stream; 'eval' is held out for "
+            "baselines.evaluate and baselines.benchmark"
+        )
     if num_envs < 1:
         raise UsageError(f"--num-envs: must be >= 1, got {num_envs}")
     if timesteps < 1:

@@ -157,7 +157,7 @@ def main() -> None:
     mj_loop_rate = median_rate(mj_loop, steps // 10)
 
     # --- batch step: Python vs Rust ----------------------------------------------------------
-    venv = gym.make_vec("quadmanip/Reach-v0", num_envs=n_batch, vectorization_mode="vector_entry_point", action_mode="dob")
+    venv = gym.make_vec("quadmanip/Reach-v1", num_envs=n_batch, vectorization_mode="vector_entry_point", action_mode="dob")
     venv.reset(seed=0)
     native = venv.unwrapped._native
 
@@ -168,7 +168,7 @@ def main() -> None:
     py_rate = median_rate(py_steps, batch_steps * n_batch)
     rust_rate = median_rate(lambda: native.step_reference_n(batch_steps), batch_steps * n_batch)
     n_sync = 64 if args.quick else 256
-    sync = gym.vector.SyncVectorEnv([lambda: gym.make("quadmanip/Reach-v0", action_mode="dob") for _ in range(n_sync)])
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make("quadmanip/Reach-v1", action_mode="dob") for _ in range(n_sync)])
     sync.reset(seed=0)
     zero = np.zeros((n_sync, 6), np.float32)
 

@@ -50,11 +50,11 @@ def main() -> None:
         rows = []
         for n in (1, 64, 256, 1024):
             steps = max(3, (200 if args.quick else 2000) // n)
-            local = gym.make_vec("quadmanip/Reach-v0", num_envs=n, vectorization_mode="vector_entry_point")
+            local = gym.make_vec("quadmanip/Reach-v1", num_envs=n, vectorization_mode="vector_entry_point")
             local.reset(seed=0)
-            unary = remote.make_vec(address, "Reach-v0", num_envs=n)
+            unary = remote.make_vec(address, "Reach-v1", num_envs=n)
             unary.reset(seed=0)
-            stream = remote.make_vec(address, "Reach-v0", num_envs=n, streaming=True)
+            stream = remote.make_vec(address, "Reach-v1", num_envs=n, streaming=True)
             stream.reset(seed=0)
 
             def run(v):
@@ -71,20 +71,20 @@ def main() -> None:
             unary.close()
             stream.close()
         # Latency: a one-env step vs an empty RPC on the same channel.
-        v = remote.make_vec(address, "Reach-v0", num_envs=1)
+        v = remote.make_vec(address, "Reach-v1", num_envs=1)
         v.reset(seed=0)
         b = v.unwrapped._native
         k = 200 if args.quick else 2000
         ping = 1e6 / median_rate(lambda: [b._stub.Ping(remote.pb.Empty()) for _ in range(k)], k)
         step = 1e6 / median_rate(lambda: [v.step(v.unwrapped.reference_actions()) for _ in range(k)], k)
-        local1 = gym.make_vec("quadmanip/Reach-v0", num_envs=1, vectorization_mode="vector_entry_point")
+        local1 = gym.make_vec("quadmanip/Reach-v1", num_envs=1, vectorization_mode="vector_entry_point")
         local1.reset(seed=0)
         step_local = 1e6 / median_rate(lambda: [local1.step(local1.unwrapped.reference_actions()) for _ in range(k)], k)
         v.close()
     finally:
         proc.terminate()
         proc.wait(30)
-    print(f"remote (gRPC, loopback) vs in-process, Reach-v0 dob, {os.cpu_count()} cores, median of 5 blocks")
+    print(f"remote (gRPC, loopback) vs in-process, Reach-v1 dob, {os.cpu_count()} cores, median of 5 blocks")
     print(f"{'N':>5} {'in-process':>14} {'unary':>14} {'streaming':>14} {'unary/in':>9} {'stream/in':>10}")
     for n, l, u, s in rows:
         print(f"{n:>5} {l:>14,.0f} {u:>14,.0f} {s:>14,.0f} {u / l:>8.0%} {s / l:>9.0%}")

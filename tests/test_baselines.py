@@ -54,15 +54,15 @@ def test_a_corrupt_model_is_a_clear_error(tmp_path):
     run = tmp_path / "bad"
     run.mkdir()
     (run / "model.zip").write_bytes(b"not a zip")
-    (run / "config.json").write_text(json.dumps({"task": "Reach-v0", "action_mode": "dob", "algo": "ppo"}))
+    (run / "config.json").write_text(json.dumps({"task": "Reach-v1", "action_mode": "dob", "algo": "ppo"}))
     r = cli("evaluate", "--policy", str(run), "--episodes", "2")
     assert r.returncode == 2 and "cannot load" in r.stderr and "Traceback" not in r.stderr, r.stderr
-    r = cli("evaluate", "--policy", str(run), "--task", "PickPlace-v0", "--episodes", "2")
-    assert r.returncode == 2 and "was trained on 'Reach-v0'" in r.stderr, r.stderr
+    r = cli("evaluate", "--policy", str(run), "--task", "PickPlace-v1", "--episodes", "2")
+    assert r.returncode == 2 and "was trained on 'Reach-v1'" in r.stderr, r.stderr
 
 
 def small_hyperparams(tmp_path: Path) -> Path:
-    """The shipped Reach-v0 recipe (DAgger warm start, shaping, PPO) at a size for tests."""
+    """The shipped Reach-v1 recipe (DAgger warm start, shaping, PPO) at a size for tests."""
     f = tmp_path / "hp.toml"
     f.write_text(
         (ROOT / "baselines" / "hyperparams.toml").read_text()
@@ -80,7 +80,7 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     out = tmp_path / "run"
     hp = small_hyperparams(tmp_path)
     common = [
-        "--task", "quadmanip/Reach-v0", "--num-envs", "4", "--checkpoint-every", "512", "--no-progress",
+        "--task", "quadmanip/Reach-v1", "--num-envs", "4", "--checkpoint-every", "512", "--no-progress",
         "--hyperparams", str(hp), "--out", str(out),
     ]
     r = cli("train", *common, "--timesteps", "2048")
@@ -90,7 +90,7 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert list((out / "tb").iterdir())
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["task"] == "Reach-v0" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] == 128
+    assert cfg["task"] == "Reach-v1" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] == 128
     assert cfg["env_config"]["actions"]["acc_scale"][0] == 1.5 and cfg["bc"]["rounds"] == 2
     assert cfg["kickstart"]["coef"] > 0  # PPO with the teacher term
     summary = json.loads((out / "train_summary.json").read_text())
@@ -127,7 +127,7 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
 def test_training_over_grpc(tmp_path, server):
     out = tmp_path / "remote"
     r = cli(
-        "train", "--remote", server.address, "--task", "Reach-v0", "--num-envs", "4",
+        "train", "--remote", server.address, "--task", "Reach-v1", "--num-envs", "4",
         "--timesteps", "2048", "--no-progress", "--hyperparams", str(small_hyperparams(tmp_path)), "--out", str(out),
     )
     assert r.returncode == 0, r.stderr
@@ -158,20 +158,20 @@ def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
     f = tmp_path / "hp.toml"
     f.write_text(
         '[ppo.default]\nn_steps = 64\ngamma = 0.9\nenv = { reward = { ori = 1.0 } }\n'
-        '[ppo."Reach-v0"]\ngamma = 0.95\nshaping = { weight = 2.0 }\n'
-        '[ppo."Reach-v0".motor]\nn_steps = 128\n'
+        '[ppo."Reach-v1"]\ngamma = 0.95\nshaping = { weight = 2.0 }\n'
+        '[ppo."Reach-v1".motor]\nn_steps = 128\n'
     )
-    dob = load_hyperparams("ppo", "Reach-v0", "dob", f)
-    motor = load_hyperparams("ppo", "Reach-v0", "motor", f)
+    dob = load_hyperparams("ppo", "Reach-v1", "dob", f)
+    motor = load_hyperparams("ppo", "Reach-v1", "motor", f)
     assert dob == {"n_steps": 64, "gamma": 0.95, "env": {"reward": {"ori": 1.0}}, "shaping": {"weight": 2.0}}
     assert motor["n_steps"] == 128 and motor["gamma"] == 0.95
-    assert load_hyperparams("ppo", "Track-v0", "dob", f)["gamma"] == 0.9
+    assert load_hyperparams("ppo", "Track-v1", "dob", f)["gamma"] == 0.9
     f.write_text("[ppo.default\n")
     with pytest.raises(UsageError, match="not valid TOML"):
-        load_hyperparams("ppo", "Reach-v0", "dob", f)
+        load_hyperparams("ppo", "Reach-v1", "dob", f)
     # The shipped file parses for every algorithm, task and mode.
     for algo in ("ppo", "sac"):
-        for task in ("Reach-v0", "PickPlace-v0", "Track-v0"):
+        for task in ("Reach-v1", "PickPlace-v1", "Track-v1"):
             for mode in ("motor", "dob", "setpoint"):
                 assert load_hyperparams(algo, task, mode)
 

@@ -36,7 +36,7 @@ class ObsTeacher(VecEnvWrapper):
 
 def short_reach(n: int = 3):
     # 1 s episodes at 50 Hz: a 64-step rollout crosses an auto-reset in every env.
-    return make_vec_env("Reach-v0", num_envs=n, action_mode="dob", seed=3, episode_seconds=1.0)
+    return make_vec_env("Reach-v1", num_envs=n, action_mode="dob", seed=3, episode_seconds=1.0)
 
 
 def test_teacher_labels_belong_to_the_stored_observations():

@@ -16,8 +16,8 @@ from quadmanip import errors, remote
 
 def test_remote_is_bitwise_identical_to_in_process(server):
     kw = dict(num_envs=4, action_mode="motor", autoreset_mode="same_step")
-    rv = remote.make_vec(server.address, "quadmanip/PickPlace-v0", **kw)
-    lv = gym.make_vec("quadmanip/PickPlace-v0", vectorization_mode="vector_entry_point", **kw)
+    rv = remote.make_vec(server.address, "quadmanip/PickPlace-v1", **kw)
+    lv = gym.make_vec("quadmanip/PickPlace-v1", vectorization_mode="vector_entry_point", **kw)
     ro, _ = rv.reset(seed=21)
     lo, _ = lv.reset(seed=21)
     assert ro.tobytes() == lo.tobytes()
@@ -36,14 +36,14 @@ def test_remote_is_bitwise_identical_to_in_process(server):
 
 
 def test_remote_errors_are_typed(server, make_server):
-    rv = remote.make_vec(server.address, "Reach-v0", num_envs=2)
+    rv = remote.make_vec(server.address, "Reach-v1", num_envs=2)
     rv.reset(seed=0)
     with pytest.raises(errors.InvalidInputError):
         rv.step(np.zeros((2, 5), np.float32))
     with pytest.raises(errors.InvalidInputError, match="actions"):
         rv.step(np.full((2, 6), np.nan, np.float32))
     with pytest.raises(errors.ConfigError, match="reach.pos_tolx"):
-        remote.make_vec(server.address, "Reach-v0", reach={"pos_tolx": 1})
+        remote.make_vec(server.address, "Reach-v1", reach={"pos_tolx": 1})
     with pytest.raises(errors.InvalidInputError, match="task"):
         remote.make_vec(server.address, "Fly-v0")
     # The session disappears on the server (closed elsewhere, or idle): NOT_FOUND.
@@ -57,12 +57,12 @@ def test_remote_errors_are_typed(server, make_server):
         rv.step(np.zeros((2, 6), np.float32))
     assert e.value.code == "CANCELLED"
     with pytest.raises(errors.RemoteError) as e:
-        remote.make_vec(server.address, "Reach-v0", num_envs=100_000)
+        remote.make_vec(server.address, "Reach-v1", num_envs=100_000)
     assert e.value.code == "RESOURCE_EXHAUSTED"
     secured = make_server(env={"QUADMANIP_TOKEN": "tok"})
     with pytest.raises(errors.AuthenticationError):
-        remote.make_vec(secured.address, "Reach-v0", token="bad")
-    ok = remote.make_vec(secured.address, "Reach-v0", token="tok")
+        remote.make_vec(secured.address, "Reach-v1", token="bad")
+    ok = remote.make_vec(secured.address, "Reach-v1", token="tok")
     ok.reset(seed=1)
     ok.close()
 
@@ -73,11 +73,11 @@ def test_sb3_ppo_trains_through_the_remote_vecenv(server):
     from stable_baselines3.common.vec_env import VecMonitor
 
     torch.set_num_threads(1)
-    venv = VecMonitor(remote.make_sb3_vec_env(server.address, "Reach-v0", num_envs=8, seed=0))
+    venv = VecMonitor(remote.make_sb3_vec_env(server.address, "Reach-v1", num_envs=8, seed=0))
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=256, n_epochs=2, seed=0, device="cpu")
     model.learn(total_timesteps=1024)
-    local = quadmanip.sb3.make_vec_env("Reach-v0", num_envs=8, seed=0)
-    remote_env = remote.make_sb3_vec_env(server.address, "Reach-v0", num_envs=8, seed=0)
+    local = quadmanip.sb3.make_vec_env("Reach-v1", num_envs=8, seed=0)
+    remote_env = remote.make_sb3_vec_env(server.address, "Reach-v1", num_envs=8, seed=0)
     assert np.array_equal(local.reset(), remote_env.reset())
     remote_env.close()
     venv.close()
@@ -94,7 +94,7 @@ def test_32_concurrent_clients_see_no_error_and_memory_stays_flat(server):
 
     def client(i):
         try:
-            v = remote.make_vec(server.address, "Reach-v0", num_envs=4, seed=i)
+            v = remote.make_vec(server.address, "Reach-v1", num_envs=4, seed=i)
             v.reset(seed=i)
             while time.monotonic() < deadline:
                 v.step(v.unwrapped.reference_actions())
@@ -121,7 +121,7 @@ def test_32_concurrent_clients_see_no_error_and_memory_stays_flat(server):
 
 def test_sigterm_during_load_ends_cleanly(make_server):
     srv = make_server()
-    v = remote.make_vec(srv.address, "Reach-v0", num_envs=256)
+    v = remote.make_vec(srv.address, "Reach-v1", num_envs=256)
     v.reset(seed=0)
     stop = threading.Event()
     results = []
@@ -158,14 +158,14 @@ def test_tls_and_token_together(make_server, tmp_path):
         check=True, capture_output=True,
     )
     srv = make_server("--tls-cert", str(cert), "--tls-key", str(key), env={"QUADMANIP_TOKEN": "t"})
-    v = remote.make_vec(srv.address, "Reach-v0", num_envs=2, token="t", root_certificates=cert.read_bytes())
+    v = remote.make_vec(srv.address, "Reach-v1", num_envs=2, token="t", root_certificates=cert.read_bytes())
     o, _ = v.reset(seed=3)
-    local = gym.make_vec("quadmanip/Reach-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    local = gym.make_vec("quadmanip/Reach-v1", num_envs=2, vectorization_mode="vector_entry_point")
     assert o.tobytes() == local.reset(seed=3)[0].tobytes()
     v.close()
     # A plaintext client cannot talk to the TLS server.
     with pytest.raises(errors.RemoteError):
-        remote.make_vec(srv.address, "Reach-v0", token="t")
+        remote.make_vec(srv.address, "Reach-v1", token="t")
 
 
 def test_a_client_killed_mid_stream_frees_its_session(server):
@@ -180,7 +180,7 @@ def test_a_client_killed_mid_stream_frees_its_session(server):
             "-c",
             "import sys, numpy as np\n"
             "from quadmanip import remote\n"
-            f"v = remote.make_vec({server.address!r}, 'Reach-v0', num_envs=2, streaming=True)\n"
+            f"v = remote.make_vec({server.address!r}, 'Reach-v1', num_envs=2, streaming=True)\n"
             "v.reset(seed=0)\n"
             "print(v.unwrapped._native._id, flush=True)\n"
             "while True:\n"

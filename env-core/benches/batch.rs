@@ -1,4 +1,4 @@
-//! Batch step throughput (SPEC §8): N = 256 and 1024 Reach-v0 envs in `dob` mode (DOB inner
+//! Batch step throughput (SPEC §8): N = 256 and 1024 Reach-v1 envs in `dob` mode (DOB inner
 //! loop at 1 kHz, 20 physics steps per env step) on 1 and 2 rayon threads.
 
 #![allow(clippy::unwrap_used)]

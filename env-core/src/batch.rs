@@ -20,7 +20,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Env, EnvConfig, EnvShared, EnvSpec, StepInfo};
+use crate::env::{Env, EnvConfig, EnvShared, EnvSpec, EpisodeStats, StepInfo};
 use crate::error::{Error, Result};
 
 /// Auto-reset mode.
@@ -184,6 +184,21 @@ impl Batch {
     /// Info of env `i` from the last step.
     pub fn info(&self, i: usize) -> Option<&StepInfo> {
         self.slots.get(i).map(|s| &s.info)
+    }
+    /// Reward terms of the last step, `[N × N_REWARD_TERMS]` row-major.
+    pub fn reward_term_rows(&self) -> Vec<f64> {
+        self.slots
+            .iter()
+            .flat_map(|s| s.info.reward_terms)
+            .collect()
+    }
+    /// Statistics of the episodes that ended in the last step, `[N × EpisodeStats::WIDTH]`
+    /// row-major, NaN rows where none ended.
+    pub fn episode_stat_rows(&self) -> Vec<f64> {
+        self.slots
+            .iter()
+            .flat_map(|s| EpisodeStats::row_or_nan(s.info.episode.as_ref()))
+            .collect()
     }
     /// Whether env `i` was reset at the start of the last step (next-step mode).
     pub fn was_reset(&self, i: usize) -> bool {

@@ -11,7 +11,7 @@
 //!   the arena box, ψ over ±π, joints over their ranges), reached along a quintic from the
 //!   current reference (`setpoint_move_time`) by the full DOB controller at physics rate.
 //!
-//! `PickPlace-v0` adds a last component, the gripper: `> 0` closed, `≤ 0` open.
+//! `PickPlace-v1` adds a last component, the gripper: `> 0` closed, `≤ 0` open.
 //!
 //! # Observation (flat f32, names from [`EnvSpec::obs_names`])
 //! Measured (noisy) pose, DOB velocity estimates, FK of the measured pose, the goal relative
@@ -123,6 +123,24 @@ pub struct Randomization {
     pub noise_scale: [f64; 2],
     /// Action latency range, in control steps (inclusive, at most 8).
     pub latency_steps: [u32; 2],
+    /// An unknown payload held at the end-effector from the start (kg): not in the
+    /// observation (`payload_held` reports the task's object only) and not known to the
+    /// controllers, so it is a disturbance. It adds to the task's object where there is one.
+    pub payload_kg: [f64; 2],
+    /// Mean wind speed range (m/s), horizontal, random direction; with the gusts it acts
+    /// through the drag `F = drag_area·|w − v|·(w − v)` on the air velocity relative to the
+    /// vehicle. No wind (the default) means no drag, as in the paper's model (eq. 14).
+    pub wind_speed: [f64; 2],
+    /// Standard deviation of the horizontal gust speed (m/s, Ornstein–Uhlenbeck per axis at
+    /// the control rate, correlation time `gust_time_constant`).
+    pub wind_gust_std: f64,
+    /// `½·ρ·C_d·A` of the vehicle with its arm (N·s²/m²), used by the wind model.
+    pub drag_area: f64,
+    /// Delay of every input reaching the plant (rotor thrust and joint torque commands),
+    /// range in seconds, rounded to physics steps (at most [`MAX_INPUT_DELAY_S`]). Unlike
+    /// `latency_steps` (the agent's action only), it delays whatever computes the inputs —
+    /// the agent in `motor` mode, the DOB inner loop in `dob` and `setpoint` mode — alike.
+    pub input_delay_s: [f64; 2],
 }
 
 impl Default for Randomization {
@@ -137,6 +155,11 @@ impl Default for Randomization {
             gust_time_constant: 1.0,
             noise_scale: [1.0, 1.0],
             latency_steps: [0, 0],
+            payload_kg: [0.0, 0.0],
+            wind_speed: [0.0, 0.0],
+            wind_gust_std: 0.0,
+            drag_area: 0.03,
+            input_delay_s: [0.0, 0.0],
         }
     }
 }
@@ -162,7 +185,7 @@ pub struct RewardWeights {
     /// what the rest of the episode would have cost at its final error, so ending an episode
     /// early never pays.
     pub crash: f64,
-    /// `grasp = grasp` on the step the object is grasped (`PickPlace-v0`).
+    /// `grasp = grasp` on the step the object is grasped (`PickPlace-v1`).
     pub grasp: f64,
 }
 
@@ -251,6 +274,34 @@ impl Default for ReferenceConfig {
     }
 }
 
+/// Which episodes an env draws: training and evaluation use disjoint streams, so that no
+/// evaluation episode (initial state, goal, object, noise, disturbances) can be one that a
+/// policy was trained on, whatever seeds are passed ([`Rng::derive`] domains).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
+#[serde(rename_all = "lowercase")]
+pub enum SeedStream {
+    /// The training stream (the default).
+    #[default]
+    Train,
+    /// The held-out stream of `baselines.evaluate`, `baselines.benchmark` and `quadmanip eval`.
+    Eval,
+}
+
+impl SeedStream {
+    /// [`Rng::derive`] domain of the episode generators (initial state, goal, noise).
+    fn episode_domain(self) -> u64 {
+        match self {
+            SeedStream::Train => 0,
+            SeedStream::Eval => 2,
+        }
+    }
+    /// Domain of the disturbance generator (payload, wind, delay), kept apart from the
+    /// episode generators so that a disturbance setting never changes which episodes run.
+    fn disturbance_domain(self) -> u64 {
+        self.episode_domain() + 1
+    }
+}
+
 /// Everything that defines an environment. Every field has a documented default
 /// ([`EnvConfig::new`]); overrides are merged by field name ([`EnvConfig::with_overrides`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -277,7 +328,7 @@ pub struct EnvConfig {
     pub fmrlc: FmrlcGains,
     /// The reference policy.
     pub reference: ReferenceConfig,
-    /// Measurement noise; default off except for `Track-v0` (the paper's N(1e-3, 5e-3)).
+    /// Measurement noise; default off except for `Track-v1` (the paper's N(1e-3, 5e-3)).
     pub noise: NoiseSettings,
     /// Domain randomisation (default none).
     pub randomization: Randomization,
@@ -287,12 +338,14 @@ pub struct EnvConfig {
     pub limits: Limits,
     /// Action scaling.
     pub actions: ActionScaling,
-    /// `Reach-v0` settings.
+    /// `Reach-v1` settings.
     pub reach: ReachConfig,
-    /// `PickPlace-v0` settings.
+    /// `PickPlace-v1` settings.
     pub pick_place: PickPlaceConfig,
-    /// `Track-v0` settings.
+    /// `Track-v1` settings.
     pub track: TrackConfig,
+    /// Training (`train`, default) or held-out evaluation (`eval`) episodes.
+    pub seed_stream: SeedStream,
 }
 
 impl EnvConfig {
@@ -329,6 +382,7 @@ impl EnvConfig {
             reach: ReachConfig::default(),
             pick_place: PickPlaceConfig::default(),
             track,
+            seed_stream: SeedStream::Train,
         }
     }
 
@@ -457,6 +511,33 @@ impl EnvConfig {
             ));
         }
         pos("randomization.gust_time_constant", r.gust_time_constant)?;
+        range("randomization.payload_kg", r.payload_kg, 0.0)?;
+        range("randomization.wind_speed", r.wind_speed, 0.0)?;
+        if r.wind_speed[1] > 50.0 {
+            return Err(Error::config(
+                "randomization.wind_speed",
+                "must be at most 50 m/s",
+            ));
+        }
+        if !(r.wind_gust_std.is_finite() && r.wind_gust_std >= 0.0) {
+            return Err(Error::config(
+                "randomization.wind_gust_std",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(r.drag_area.is_finite() && r.drag_area >= 0.0) {
+            return Err(Error::config(
+                "randomization.drag_area",
+                "must be finite and >= 0",
+            ));
+        }
+        range("randomization.input_delay_s", r.input_delay_s, 0.0)?;
+        if r.input_delay_s[1] > MAX_INPUT_DELAY_S {
+            return Err(Error::config(
+                "randomization.input_delay_s",
+                format!("must be at most {MAX_INPUT_DELAY_S} s"),
+            ));
+        }
         if r.latency_steps[0] > r.latency_steps[1] || r.latency_steps[1] as usize > MAX_LATENCY {
             return Err(Error::config(
                 "randomization.latency_steps",
@@ -466,7 +547,11 @@ impl EnvConfig {
         // The heaviest randomised plant must still be able to hover with the payload.
         let mut heavy = self.plant.clone();
         scale_plant(&mut heavy, r.mass_scale[1], r.inertia_scale[1]);
-        heavy.payload_mass = heavy.payload_mass.max(self.pick_place.payload_kg[1]);
+        heavy.payload_mass = heavy
+            .payload_mass
+            .max(self.pick_place.payload_kg[1])
+            .max(self.track.scenario.payload_kg)
+            + r.payload_kg[1];
         heavy.validate().map_err(|e| {
             Error::config(
                 "randomization.mass_scale",
@@ -526,6 +611,9 @@ impl EnvConfig {
         pos("pick_place.place_pos_tol", pc.place_pos_tol)?;
         pos("pick_place.place_ori_tol", pc.place_ori_tol)?;
         pos("pick_place.reference_move_time", pc.reference_move_time)?;
+        if !(pc.carry_delay.is_finite() && pc.carry_delay >= 0.0) {
+            return Err(Error::config("pick_place.carry_delay", "must be >= 0"));
+        }
         if !(pc.reference_settle_time.is_finite() && pc.reference_settle_time >= 0.0) {
             return Err(Error::config(
                 "pick_place.reference_settle_time",
@@ -606,6 +694,8 @@ fn scale_plant(p: &mut PlantConfig, mass: f64, inertia: f64) {
 
 /// Largest action latency (control steps).
 pub const MAX_LATENCY: usize = 8;
+/// Largest input delay (s).
+pub const MAX_INPUT_DELAY_S: f64 = 0.1;
 /// Largest action dimension (6 + gripper).
 pub const MAX_ACT: usize = 7;
 
@@ -663,9 +753,12 @@ pub const OBS_BASE_NAMES: [&str; OBS_BASE] = [
 pub const OBS_BASE: usize = 46;
 
 /// Names of the reward terms, in summation order.
-pub const REWARD_TERMS: [&str; 8] = [
+pub const REWARD_TERMS: [&str; N_REWARD_TERMS] = [
     "pos", "ori", "effort", "smooth", "alive", "success", "crash", "grasp",
 ];
+
+/// Number of reward terms.
+pub const N_REWARD_TERMS: usize = 8;
 
 /// Why an episode terminated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -732,11 +825,18 @@ pub struct EpisodeStats {
     pub effort_rms: f64,
     /// Total variation of the applied inputs per second (chattering).
     pub chattering: f64,
+    /// RMS over physics steps of the applied inputs minus the hover inputs of the plant with
+    /// what it holds (a quarter of the weight per rotor, no joint torque), over the six
+    /// inputs.
+    pub effort_above_hover_rms: f64,
+    /// Largest excursion of the end-effector beyond its goal along the direction it came from
+    /// (m, from where each goal appeared; 0 if it never passed one).
+    pub overshoot: f64,
 }
 
 impl EpisodeStats {
     /// Names of [`EpisodeStats::to_array`]'s entries.
-    pub const FIELDS: [&'static str; 8] = [
+    pub const FIELDS: [&'static str; 10] = [
         "return",
         "length",
         "success",
@@ -745,10 +845,21 @@ impl EpisodeStats {
         "settling_time",
         "effort_rms",
         "chattering",
+        "effort_above_hover_rms",
+        "overshoot",
     ];
 
+    /// Width of [`EpisodeStats::to_array`].
+    pub const WIDTH: usize = Self::FIELDS.len();
+
+    /// The row of an episode that ended, or NaN everywhere (the bindings' and the
+    /// protocol's encoding of "no episode ended here").
+    pub fn row_or_nan(e: Option<&EpisodeStats>) -> [f64; Self::WIDTH] {
+        e.map_or([f64::NAN; Self::WIDTH], EpisodeStats::to_array)
+    }
+
     /// The statistics as a flat row (see [`EpisodeStats::FIELDS`]).
-    pub fn to_array(&self) -> [f64; 8] {
+    pub fn to_array(&self) -> [f64; Self::WIDTH] {
         [
             self.ret,
             self.length as f64,
@@ -758,7 +869,27 @@ impl EpisodeStats {
             self.settling_time,
             self.effort_rms,
             self.chattering,
+            self.effort_above_hover_rms,
+            self.overshoot,
         ]
+    }
+}
+
+/// What the reference policy's work costs per agent step ([`Env::reference_cost`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceCost {
+    /// The control-rate decision (ns).
+    pub decision_ns: f64,
+    /// One physics-rate controller call (ns).
+    pub inner_call_ns: f64,
+    /// Physics-rate controller calls per agent step.
+    pub inner_calls: u32,
+}
+
+impl ReferenceCost {
+    /// Everything per agent step (µs).
+    pub fn total_us(&self) -> f64 {
+        (self.decision_ns + f64::from(self.inner_calls) * self.inner_call_ns) / 1e3
     }
 }
 
@@ -766,7 +897,7 @@ impl EpisodeStats {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepInfo {
     /// Reward terms in [`REWARD_TERMS`] order.
-    pub reward_terms: [f64; 8],
+    pub reward_terms: [f64; N_REWARD_TERMS],
     /// The reward (sum of the terms in order).
     pub reward: f64,
     /// Terminated, and why.
@@ -975,6 +1106,9 @@ enum TaskState {
         place_zeta: [f64; 6],
         mass: f64,
         held: bool,
+        /// The goal has moved on to the place pose (`carry_delay` after the grasp).
+        carrying: bool,
+        grasped_at: f64,
         placed: bool,
         ref_closed: bool,
         ref_in_tol_since: Option<f64>,
@@ -988,7 +1122,15 @@ enum TaskState {
 struct Accum {
     ret: f64,
     effort_sq: f64,
+    /// Σ mean((u − u_hover)²) over physics steps.
+    effort_hover_sq: f64,
     tv: f64,
+    /// The goal position the approach direction belongs to, and that direction (unit, from
+    /// the end-effector where the goal appeared).
+    goal_pos: [f64; 3],
+    approach: [f64; 3],
+    /// Largest excursion beyond the goal along the approach direction (m).
+    overshoot: f64,
     n_phys: u64,
     last_u: Option<[f64; 6]>,
     last_violation: Option<f64>,
@@ -1009,8 +1151,27 @@ pub struct Env {
     setpoint: [f64; 6],
     noise_rng: Rng,
     task_rng: Rng,
+    /// Payload, wind and delay draws (a domain of their own: they never shift the episodes).
+    dist_rng: Rng,
     noise_std: f64,
+    /// The latest physics-rate measurement (what the 1 kHz loops see).
     q_meas: [f64; 8],
+    /// The measurement over the last control period (the least-squares line through its
+    /// physics-rate samples, read at the last one: [`PeriodFit`]), what the observation and
+    /// the control-rate reference policies see.
+    q_obs: [f64; 8],
+    /// Velocity estimates over the last control period (mean of the 1 kHz filter's; in
+    /// `motor` mode the control-rate reference controller's).
+    v_obs: [f64; 8],
+    /// The task's object held (kg) and the unknown extra payload (kg).
+    task_payload: f64,
+    extra_payload: f64,
+    /// Mean wind and gust (m/s, world frame).
+    wind_mean: Vector3<f64>,
+    wind_gust: Vector3<f64>,
+    /// Input delay line (oldest at `delay_head`); empty without a delay.
+    delay: Vec<Inputs>,
+    delay_head: usize,
     phys_step: u64,
     steps: u64,
     prev_action: [f64; MAX_ACT],
@@ -1051,6 +1212,7 @@ impl Env {
             0.0,
         )?;
         let hold = ZetaTrajectory::hold([q0[0], q0[1], q0[2], q0[5], q0[6], q0[7]]);
+        let stream = shared.config.seed_stream;
         let mut env = Self {
             model,
             sim,
@@ -1058,10 +1220,19 @@ impl Env {
             planner: hold,
             inner: hold,
             setpoint: hold.end(),
-            noise_rng: Rng::new(seed, 2 * index),
-            task_rng: Rng::new(seed, 2 * index + 1),
+            noise_rng: Rng::derive(seed, 2 * index, stream.episode_domain()),
+            task_rng: Rng::derive(seed, 2 * index + 1, stream.episode_domain()),
+            dist_rng: Rng::derive(seed, 2 * index, stream.disturbance_domain()),
             noise_std: 0.0,
             q_meas: q0,
+            q_obs: q0,
+            v_obs: [0.0; 8],
+            task_payload: 0.0,
+            extra_payload: 0.0,
+            wind_mean: Vector3::zeros(),
+            wind_gust: Vector3::zeros(),
+            delay: Vec::new(),
+            delay_head: 0,
             phys_step: 0,
             steps: 0,
             prev_action: [0.0; MAX_ACT],
@@ -1107,11 +1278,11 @@ impl Env {
             TaskState::PickPlace {
                 object,
                 place,
-                held,
+                carrying,
                 placed,
                 ..
             } => {
-                if *held || *placed {
+                if *carrying || *placed {
                     *place
                 } else {
                     *object
@@ -1129,11 +1300,11 @@ impl Env {
             TaskState::PickPlace {
                 object_zeta,
                 place_zeta,
-                held,
+                carrying,
                 placed,
                 ..
             } => {
-                if *held || *placed {
+                if *carrying || *placed {
                     *place_zeta
                 } else {
                     *object_zeta
@@ -1142,7 +1313,7 @@ impl Env {
             TaskState::Track { segment } => self.shared.track_zeta[*segment],
         }
     }
-    /// The object's pose if one exists and is not held (`PickPlace-v0`), and the place pose.
+    /// The object's pose if one exists and is not held (`PickPlace-v1`), and the place pose.
     pub fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
         match &self.task {
             TaskState::PickPlace {
@@ -1154,17 +1325,26 @@ impl Env {
             _ => None,
         }
     }
-    /// Whether an object is held.
+    /// Whether the task's object is held (an unknown extra payload does not count).
     pub fn payload_held(&self) -> bool {
-        self.sim.payload() > 0.0
+        self.task_payload > 0.0
+    }
+
+    /// Holds `kg` of the task's object (0 releases it); the extra payload stays.
+    fn set_task_payload(&mut self, kg: f64) {
+        self.task_payload = kg;
+        // Both are validated non-negative and finite, so this cannot fail.
+        let _ = self.sim.set_payload(kg + self.extra_payload);
     }
 
     /// Resets the episode; with `seed`, first re-derives this env's generators from
     /// `(seed, index)`.
     pub fn reset(&mut self, seed: Option<u64>) -> Result<()> {
         if let Some(s) = seed {
-            self.noise_rng = Rng::new(s, 2 * self.index);
-            self.task_rng = Rng::new(s, 2 * self.index + 1);
+            let stream = self.shared.config.seed_stream;
+            self.noise_rng = Rng::derive(s, 2 * self.index, stream.episode_domain());
+            self.task_rng = Rng::derive(s, 2 * self.index + 1, stream.episode_domain());
+            self.dist_rng = Rng::derive(s, 2 * self.index, stream.disturbance_domain());
         }
         let sh = self.shared.clone();
         let cfg = &sh.config;
@@ -1180,7 +1360,9 @@ impl Env {
         // Domain randomisation.
         let ms = draw(rng, r.mass_scale);
         let is = draw(rng, r.inertia_scale);
-        let lag = r.motor_lag_probability > 0.0 && rng.uniform() < r.motor_lag_probability;
+        // A certain lag draws nothing, so that switching it on keeps the episodes.
+        let lag = r.motor_lag_probability >= 1.0
+            || (r.motor_lag_probability > 0.0 && rng.uniform() < r.motor_lag_probability);
         let tm = draw(rng, r.motor_time_constant);
         self.model = if ms != 1.0 || is != 1.0 || lag {
             let mut p = cfg.plant.clone();
@@ -1247,6 +1429,8 @@ impl Env {
                         place_zeta,
                         mass,
                         held: false,
+                        carrying: false,
+                        grasped_at: 0.0,
                         placed: false,
                         ref_closed: false,
                         ref_in_tol_since: None,
@@ -1274,6 +1458,23 @@ impl Env {
             },
             x0,
         )?;
+        // Disturbances, from their own generator (always the same draws).
+        let d = &mut self.dist_rng;
+        let lerp = |v: [f64; 2], u: f64| v[0] + (v[1] - v[0]) * u;
+        self.extra_payload = lerp(r.payload_kg, d.uniform());
+        let speed = lerp(r.wind_speed, d.uniform());
+        let heading = d.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
+        self.wind_mean = Vector3::new(speed * heading.cos(), speed * heading.sin(), 0.0);
+        self.wind_gust = Vector3::zeros();
+        let delay = (lerp(r.input_delay_s, d.uniform()) * cfg.physics_hz).round() as usize;
+        let hover = Inputs {
+            rotor: [sh.model.total_mass(0.0) * sh.model.config.gravity / 4.0; 4],
+            joint: [0.0; 2],
+        };
+        self.delay.clear();
+        self.delay.resize(delay, hover);
+        self.delay_head = 0;
+        self.set_task_payload(0.0);
         self.phys_step = 0;
         self.steps = 0;
         self.success = false;
@@ -1303,12 +1504,17 @@ impl Env {
             },
             (0.0, 0.0, 0),
         );
+        let goal = self.goal();
+        let ee = self.ee_true();
         self.acc = Accum {
             seg_final,
+            goal_pos: goal.pos.into(),
+            approach: unit_or_zero(goal.pos - ee.pos).into(),
             ..Accum::default()
         };
         self.apply_schedule();
         self.q_meas = self.measure();
+        self.q_obs = self.q_meas;
         let gains = if cfg.action_mode == ActionMode::Motor {
             cfg.reference.motor_gains.clone()
         } else {
@@ -1319,14 +1525,17 @@ impl Env {
         } else {
             ControllerKind::Dob
         };
+        // The controllers are designed on the nominal plant and know only the task's payload
+        // (none at reset), never the randomised plant or an unknown payload.
         self.ctrl = Controller::new(
             kind,
             &gains,
             &cfg.fmrlc,
-            &self.model,
+            &sh.model,
             &self.q_meas,
-            self.sim.payload(),
+            self.task_payload,
         )?;
+        self.v_obs = self.ctrl.velocity_estimates();
         self.update_reference();
         Ok(())
     }
@@ -1351,7 +1560,7 @@ impl Env {
         let k = self.phys_step;
         if let Some(i) = sh.track_seg_steps.iter().position(|&s| s == k) {
             self.task = TaskState::Track { segment: i };
-            let t = self.time();
+            let t = k as f64 * sh.dt;
             self.planner = ZetaTrajectory::new(
                 self.planner.end(),
                 sh.track_zeta[i],
@@ -1359,11 +1568,13 @@ impl Env {
                 sh.config.track.scenario.segments[i].move_time,
             );
         }
-        if k == sh.track_pick_step {
-            let _ = self.sim.set_payload(sh.config.track.scenario.payload_kg);
-        }
-        if k == sh.track_release_step {
-            let _ = self.sim.set_payload(0.0);
+        let payload = if k == sh.track_pick_step {
+            Some(sh.config.track.scenario.payload_kg)
+        } else {
+            (k == sh.track_release_step).then_some(0.0)
+        };
+        if let Some(kg) = payload {
+            self.set_task_payload(kg);
         }
     }
 
@@ -1436,7 +1647,8 @@ impl Env {
             a
         };
         let dt = sh.dt;
-        let model = self.model.clone();
+        // The controllers run on the nominal plant (see `reset`).
+        let model = sh.model.clone();
         let motor = self.decode_motor(&applied);
         let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
         if cfg.action_mode == ActionMode::Setpoint {
@@ -1450,7 +1662,13 @@ impl Env {
         }
         let gripper_closed = cfg.task.has_gripper() && applied[6] > 0.0;
 
+        let r = &cfg.randomization;
+        let wind_on = r.wind_speed[1] > 0.0 || r.wind_gust_std > 0.0;
         let mut diverged = false;
+        // The period's measurements (ψ unwrapped from the first) and velocity estimates.
+        let mut samples = PeriodFit::new(self.q_meas[5]);
+        let mut v_sum = [0.0f64; 8];
+        let mut v_count = 0u32;
         for _ in 0..sh.substeps {
             let t = self.time();
             let u = match cfg.action_mode {
@@ -1466,13 +1684,25 @@ impl Env {
                         .inputs
                 }
             };
+            if cfg.action_mode != ActionMode::Motor {
+                for (s, v) in v_sum.iter_mut().zip(self.ctrl.velocity_estimates()) {
+                    *s += v;
+                }
+                v_count += 1;
+            }
+            let u = self.delayed(u);
             let applied_u = self.sim.applied_inputs(&u).to_array();
             self.accumulate_inputs(&applied_u);
             if cfg.task == TaskKind::Track {
                 self.accumulate_track(t);
             }
+            let mut force = self.wind + self.gust;
+            if wind_on {
+                let air = self.wind_mean + self.wind_gust - self.sim.state().vel_world();
+                force += r.drag_area * air.norm() * air;
+            }
             let ext = Wrench {
-                force_world: self.wind + self.gust,
+                force_world: force,
                 torque_world: Vector3::zeros(),
             };
             if self.sim.step(&u, &ext).is_err() {
@@ -1482,20 +1712,31 @@ impl Env {
             self.phys_step += 1;
             self.apply_schedule();
             self.q_meas = self.measure();
+            samples.add(&self.q_meas);
+        }
+        if let Some(q) = samples.last() {
+            self.q_obs = q;
+        }
+        if v_count > 0 {
+            self.v_obs = v_sum.map(|v| v / f64::from(v_count));
         }
         self.steps += 1;
-        // Gusts (Ornstein–Uhlenbeck at the control rate).
-        let r = &cfg.randomization;
+        // Gusts (Ornstein–Uhlenbeck at the control rate): force (N) and wind speed (m/s).
+        let dtc = sh.spec.control_dt;
+        let decay = (-dtc / r.gust_time_constant).exp();
         if r.gust_std > 0.0 {
-            let dtc = sh.spec.control_dt;
-            let decay = (-dtc / r.gust_time_constant).exp();
             let k = r.gust_std * (1.0 - decay * decay).sqrt();
             self.gust.x = self.gust.x * decay + k * self.task_rng.normal();
             self.gust.y = self.gust.y * decay + k * self.task_rng.normal();
         }
+        if r.wind_gust_std > 0.0 {
+            let k = r.wind_gust_std * (1.0 - decay * decay).sqrt();
+            self.wind_gust.x = self.wind_gust.x * decay + k * self.dist_rng.normal();
+            self.wind_gust.y = self.wind_gust.y * decay + k * self.dist_rng.normal();
+        }
 
         // Task logic at the step boundary, on the true state.
-        let mut terms = [0.0f64; 8];
+        let mut terms = [0.0f64; N_REWARD_TERMS];
         let mut termination = None;
         let ee = self.ee_true();
         let t = self.time();
@@ -1527,25 +1768,23 @@ impl Env {
                 place_zeta,
                 mass,
                 held,
+                carrying,
+                grasped_at,
                 placed,
                 ..
             } => {
                 let pc = &cfg.pick_place;
-                if !*held && gripper_closed {
+                let mut payload = None;
+                if !*held && !*placed && gripper_closed {
                     let (pe, oe) = (
                         (ee.pos - object.pos).norm(),
                         rotation_angle(&ee.rot, &object.rot),
                     );
                     if pe < pc.grasp_pos_tol && oe < pc.grasp_ori_tol {
                         *held = true;
-                        let _ = self.sim.set_payload(*mass);
+                        *grasped_at = t;
+                        payload = Some(*mass);
                         terms[7] = cfg.reward.grasp;
-                        self.planner = ZetaTrajectory::from_state(
-                            &self.planner.eval(t),
-                            *place_zeta,
-                            t,
-                            pc.reference_move_time,
-                        );
                     }
                 } else if *held && !gripper_closed {
                     let (pe, oe) = (
@@ -1553,15 +1792,31 @@ impl Env {
                         rotation_angle(&ee.rot, &place.rot),
                     );
                     *held = false;
-                    let _ = self.sim.set_payload(0.0);
+                    payload = Some(0.0);
                     if pe < pc.place_pos_tol && oe < pc.place_ori_tol {
                         *placed = true;
                         self.success = true;
                         terms[5] = cfg.reward.success;
-                        termination = Some(Termination::Success);
+                        if pc.terminate_on_success {
+                            termination = Some(Termination::Success);
+                        }
                     } else {
+                        *carrying = false;
                         termination = Some(Termination::Dropped);
                     }
+                }
+                // The goal moves on to the place pose `carry_delay` after the grasp.
+                if *held && !*carrying && t - *grasped_at >= pc.carry_delay - 1e-9 {
+                    *carrying = true;
+                    self.planner = ZetaTrajectory::from_state(
+                        &self.planner.eval(t),
+                        *place_zeta,
+                        t,
+                        pc.reference_move_time,
+                    );
+                }
+                if let Some(kg) = payload {
+                    self.set_task_payload(kg);
                 }
             }
             TaskState::Track { .. } => {}
@@ -1577,6 +1832,13 @@ impl Env {
         if pos_err >= tol.0 || ori_err >= tol.1 {
             self.acc.last_violation = Some(t);
         }
+        let goal_pos: [f64; 3] = goal.pos.into();
+        if goal_pos != self.acc.goal_pos {
+            self.acc.goal_pos = goal_pos;
+            self.acc.approach = unit_or_zero(goal.pos - ee.pos).into();
+        }
+        let beyond = (ee.pos - goal.pos).dot(&Vector3::from(self.acc.approach));
+        self.acc.overshoot = self.acc.overshoot.max(beyond);
 
         // Safety terminations (they override success only if it did not already happen).
         if termination.is_none() {
@@ -1647,9 +1909,29 @@ impl Env {
         }
     }
 
+    /// The command that reaches the plant now: `cmd` itself, or with an input delay the one
+    /// given that many physics steps ago.
+    fn delayed(&mut self, cmd: Inputs) -> Inputs {
+        if self.delay.is_empty() {
+            return cmd;
+        }
+        let out = std::mem::replace(&mut self.delay[self.delay_head], cmd);
+        self.delay_head = (self.delay_head + 1) % self.delay.len();
+        out
+    }
+
     fn accumulate_inputs(&mut self, u: &[f64; 6]) {
+        // Hover inputs of the true plant with what it holds: a quarter of the weight per
+        // rotor, no joint torque (the arm hanging is the rest configuration).
+        let hover = self.model.total_mass(self.sim.payload()) * self.model.config.gravity / 4.0;
         let a = &mut self.acc;
         a.effort_sq += u.iter().map(|v| v * v).sum::<f64>() / 6.0;
+        a.effort_hover_sq += u
+            .iter()
+            .enumerate()
+            .map(|(k, v)| if k < 4 { (v - hover).powi(2) } else { v * v })
+            .sum::<f64>()
+            / 6.0;
         if let Some(l) = a.last_u {
             a.tv += u
                 .iter()
@@ -1688,7 +1970,7 @@ impl Env {
         })
     }
 
-    /// Per-segment mean final errors of `Track-v0` so far (m, rad).
+    /// Per-segment mean final errors of `Track-v1` so far (m, rad).
     pub fn track_final_errors(&self) -> Vec<(f64, f64)> {
         self.acc
             .seg_final
@@ -1720,15 +2002,17 @@ impl Env {
             settling_time: settling,
             effort_rms: (a.effort_sq / a.n_phys.max(1) as f64).sqrt(),
             chattering: a.tv / dur,
+            effort_above_hover_rms: (a.effort_hover_sq / a.n_phys.max(1) as f64).sqrt(),
+            overshoot: a.overshoot,
         }
     }
 
     /// Writes the observation of the current measured state.
     pub fn observe(&self, obs: &mut [f32]) {
         let sh = &self.shared;
-        let q = &self.q_meas;
+        let q = &self.q_obs;
         let c = sh.config.limits.arena_center;
-        let v = self.ctrl.velocity_estimates();
+        let v = self.v_obs;
         let ee = fk(&sh.model, q);
         let goal = self.goal();
         let rerr = Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis();
@@ -1768,6 +2052,70 @@ impl Env {
         }
     }
 
+    /// Wall time of the analytic reference policy's work for one agent step in this env's
+    /// action mode, measured on copies of this env (nothing here changes), on the calling
+    /// thread: the median over 5 blocks of `calls` calls of the control-rate decision, and of
+    /// one physics-rate controller call (the DOB inner loop in `dob` mode, the trajectory and
+    /// the whole tracking controller in `setpoint` mode, none in `motor` mode, where the
+    /// decision is the whole DOB at the control rate). A learned policy in the same mode
+    /// pays the same physics-rate calls besides its own decision.
+    pub fn reference_cost(&self, calls: usize) -> ReferenceCost {
+        use std::hint::black_box;
+        use std::time::Instant;
+        let calls = calls.max(1);
+        let median_ns = |mut f: Box<dyn FnMut() + '_>| {
+            let mut blocks: Vec<f64> = (0..5)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    for _ in 0..calls {
+                        f();
+                    }
+                    t0.elapsed().as_nanos() as f64 / calls as f64
+                })
+                .collect();
+            blocks.sort_by(f64::total_cmp);
+            blocks[2]
+        };
+        let mut env = self.clone();
+        let decision_ns = median_ns(Box::new(|| {
+            env.update_reference_gripper();
+            env.update_reference();
+            black_box(&env.ref_action);
+        }));
+        let sh = &self.shared;
+        let model = sh.model.clone();
+        let dt = sh.dt;
+        let q = self.q_meas;
+        let t = self.time();
+        let mut ctrl = self.ctrl.clone();
+        let qdd: [f64; 6] =
+            std::array::from_fn(|k| self.ref_action[k] * sh.config.actions.acc_scale[k]);
+        let (inner_call_ns, inner_calls) = match sh.config.action_mode {
+            ActionMode::Motor => (0.0, 0),
+            ActionMode::Dob => (
+                median_ns(Box::new(|| {
+                    black_box(ctrl.step_acceleration(&model, black_box(&q), &qdd, dt));
+                })),
+                sh.substeps,
+            ),
+            ActionMode::Setpoint => {
+                let inner = self.inner;
+                (
+                    median_ns(Box::new(|| {
+                        let r = inner.eval(black_box(t));
+                        black_box(ctrl.step(&model, black_box(&q), &r, dt));
+                    })),
+                    sh.substeps,
+                )
+            }
+        };
+        ReferenceCost {
+            decision_ns,
+            inner_call_ns,
+            inner_calls,
+        }
+    }
+
     /// The analytic reference policy's action in this env's action mode, computed from the
     /// same measured state the agent sees, at the current step boundary.
     pub fn reference_action(&self, out: &mut [f32]) {
@@ -1792,7 +2140,8 @@ impl Env {
                 // The DOB controller sampled at the control rate on the agent's observation.
                 let o = self
                     .ctrl
-                    .step(&self.model, &self.q_meas, &reference, sh.spec.control_dt);
+                    .step(&sh.model, &self.q_obs, &reference, sh.spec.control_dt);
+                self.v_obs = self.ctrl.velocity_estimates();
                 let r = &self.model.config.rotors;
                 for i in 0..4 {
                     a[i] = 2.0 * (o.inputs.rotor[i] - r.thrust_min) / (r.thrust_max - r.thrust_min)
@@ -1803,10 +2152,12 @@ impl Env {
                 a[5] = o.inputs.joint[1] / tl;
             }
             ActionMode::Dob => {
-                // Outer PD of eq. (20) at the control rate on the DOB's velocity estimates.
-                let q = &self.q_meas;
-                let v = self.ctrl.zeta_velocity();
+                // Outer PD of eq. (20) at the control rate on the measurement and velocity
+                // estimates over the control period (what the agent observes).
+                let q = &self.q_obs;
+                let v = &self.v_obs;
                 let zeta = [q[0], q[1], q[2], q[5], q[6], q[7]];
+                let v = [v[0], v[1], v[2], v[5], v[6], v[7]];
                 for k in 0..6 {
                     let mut e = reference.0[k] - zeta[k];
                     if k == 3 {
@@ -1839,11 +2190,12 @@ impl Env {
         let sh = self.shared.clone();
         let pc = &sh.config.pick_place;
         let t = self.time();
-        let ee = fk(&sh.model, &self.q_meas);
+        let ee = fk(&sh.model, &self.q_obs);
         let TaskState::PickPlace {
             object,
             place,
             held,
+            placed,
             ref_closed,
             ref_in_tol_since,
             ..
@@ -1851,6 +2203,10 @@ impl Env {
         else {
             return;
         };
+        if *placed {
+            *ref_closed = false;
+            return;
+        }
         let (target, pos_tol, ori_tol) = if *held {
             (place, pc.place_pos_tol, pc.place_ori_tol)
         } else {
@@ -1875,5 +2231,107 @@ impl Env {
             } => 1.0,
             _ => -1.0,
         }
+    }
+}
+
+/// `v / |v|`, or zero for a (near-)zero vector.
+fn unit_or_zero(v: Vector3<f64>) -> Vector3<f64> {
+    let n = v.norm();
+    if n > 1e-12 { v / n } else { Vector3::zeros() }
+}
+
+/// The measurement of one control period from its physics-rate samples: the least-squares
+/// line through them, read at the last sample. Unbiased while the state moves at constant
+/// rate (a plain mean lags by half a period, which destabilises the 50 Hz loops), with
+/// `√((4n − 2)/(n(n + 1)))` of one sample's noise (0.43 for n = 20). ψ is unwrapped from
+/// the period's first sample so that angles near ±π fit as one line.
+struct PeriodFit {
+    psi_ref: f64,
+    sum: [f64; 8],
+    sum_j: [f64; 8],
+    n: u32,
+}
+
+impl PeriodFit {
+    fn new(psi_ref: f64) -> Self {
+        Self {
+            psi_ref,
+            sum: [0.0; 8],
+            sum_j: [0.0; 8],
+            n: 0,
+        }
+    }
+
+    fn add(&mut self, q: &[f64; 8]) {
+        self.n += 1;
+        let j = f64::from(self.n);
+        for k in 0..8 {
+            let v = if k == 5 {
+                self.psi_ref + crate::kinematics::wrap_angle(q[5] - self.psi_ref)
+            } else {
+                q[k]
+            };
+            self.sum[k] += v;
+            self.sum_j[k] += j * v;
+        }
+    }
+
+    /// The fitted value at the last sample; `None` without samples.
+    fn last(&self) -> Option<[f64; 8]> {
+        if self.n == 0 {
+            return None;
+        }
+        let n = f64::from(self.n);
+        let jm = 0.5 * (n + 1.0);
+        let sjj = n * (n * n - 1.0) / 12.0;
+        let mut q = [0.0; 8];
+        for k in 0..8 {
+            let mean = self.sum[k] / n;
+            let slope = if sjj > 0.0 {
+                (self.sum_j[k] - jm * self.sum[k]) / sjj
+            } else {
+                0.0
+            };
+            q[k] = mean + slope * (n - jm);
+        }
+        q[5] = crate::kinematics::wrap_angle(q[5]);
+        Some(q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_period_fit_is_exact_on_ramps_and_across_the_yaw_wrap() {
+        let mut f = PeriodFit::new(3.1);
+        let mut last = [0.0; 8];
+        for j in 1..=20 {
+            let t = f64::from(j) * 1e-3;
+            // ψ runs from 3.1 past π, so the wrapped samples jump to −π.
+            let psi = crate::kinematics::wrap_angle(3.1 + 2.0 * t);
+            last = [
+                1.0 + 0.5 * t,
+                -2.0 * t,
+                3.0,
+                0.1 * t,
+                0.0,
+                psi,
+                1.5 - t,
+                0.2,
+            ];
+            f.add(&last);
+        }
+        let q = f.last().unwrap();
+        for k in 0..8 {
+            assert!(
+                (q[k] - last[k]).abs() < 1e-12,
+                "{k}: {} vs {}",
+                q[k],
+                last[k]
+            );
+        }
+        assert!(PeriodFit::new(0.0).last().is_none());
     }
 }

@@ -132,7 +132,7 @@ fn fmrlc_runs_in_paper_and_eval_and_its_errors_are_named() {
         .args([
             "eval",
             "--task",
-            "Reach-v0",
+            "Reach-v1",
             "--policy",
             "fmrlc",
             "--episodes",
@@ -147,14 +147,14 @@ fn fmrlc_runs_in_paper_and_eval_and_its_errors_are_named() {
     assert_eq!(r["action_mode"], "setpoint");
     for (args, needle) in [
         (
-            vec!["eval", "--task", "Reach-v0", "--policy", "pid"],
+            vec!["eval", "--task", "Reach-v1", "--policy", "pid"],
             "--policy",
         ),
         (
             vec![
                 "eval",
                 "--task",
-                "Reach-v0",
+                "Reach-v1",
                 "--policy",
                 "fmrlc",
                 "--action-mode",

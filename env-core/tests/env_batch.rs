@@ -285,7 +285,7 @@ fn unknown_options_are_named() {
     assert!("Fly-v0".parse::<TaskKind>().is_err());
     assert!("torque".parse::<ActionMode>().is_err());
     assert_eq!(
-        "quadmanip/Reach-v0".parse::<TaskKind>().unwrap(),
+        "quadmanip/Reach-v1".parse::<TaskKind>().unwrap(),
         TaskKind::Reach
     );
 }

@@ -1,5 +1,5 @@
 //! The analytic reference policy (DOB in the env's action mode) on seeded episodes, and
-//! `Track-v0` against the scenario runner.
+//! `Track-v1` against the scenario runner.
 
 #![allow(clippy::unwrap_used)]
 
@@ -8,22 +8,48 @@ use std::sync::Arc;
 use quadmanip_core::Model;
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::control::DobGains;
-use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::env::{ActionMode, EnvConfig, SeedStream};
 use quadmanip_core::eval::evaluate_reference;
 use quadmanip_core::scenario::{ScenarioConfig, run_dob};
 use quadmanip_core::task::TaskKind;
 
-fn success(task: TaskKind, mode: ActionMode, episodes: usize) -> f64 {
-    let r = evaluate_reference(EnvConfig::new(task, mode), episodes, 2024, 128, None).unwrap();
+fn success_with(cfg: EnvConfig, episodes: usize) -> f64 {
+    let r = evaluate_reference(cfg, episodes, 2024, 128, None).unwrap();
     assert_eq!(r.episodes, episodes);
     r.success_rate
+}
+
+fn success(task: TaskKind, mode: ActionMode, episodes: usize) -> f64 {
+    success_with(EnvConfig::new(task, mode), episodes)
+}
+
+/// The paper's measurement noise on (`Track-v1` has it by default), held-out episodes.
+fn noisy(task: TaskKind, mode: ActionMode) -> EnvConfig {
+    let mut cfg = EnvConfig::new(task, mode);
+    cfg.noise.enabled = true;
+    cfg.seed_stream = SeedStream::Eval;
+    cfg
+}
+
+#[test]
+fn the_reference_succeeds_with_the_papers_noise_on_every_task_and_mode() {
+    for (task, episodes) in [
+        (TaskKind::Reach, 200),
+        (TaskKind::PickPlace, 100),
+        (TaskKind::Track, 40),
+    ] {
+        for mode in ActionMode::ALL {
+            let s = success_with(noisy(task, mode), episodes);
+            assert!(s >= 0.95, "{task} {mode} with noise: success {s}");
+        }
+    }
 }
 
 #[test]
 fn reach_reference_succeeds_in_every_action_mode() {
     for mode in ActionMode::ALL {
         let s = success(TaskKind::Reach, mode, 1000);
-        assert!(s >= 0.95, "Reach-v0 {mode}: success {s}");
+        assert!(s >= 0.95, "Reach-v1 {mode}: success {s}");
     }
 }
 
@@ -31,7 +57,7 @@ fn reach_reference_succeeds_in_every_action_mode() {
 fn pick_place_reference_succeeds_in_every_action_mode() {
     for mode in ActionMode::ALL {
         let s = success(TaskKind::PickPlace, mode, 1000);
-        assert!(s >= 0.90, "PickPlace-v0 {mode}: success {s}");
+        assert!(s >= 0.95, "PickPlace-v1 {mode}: success {s}");
     }
 }
 

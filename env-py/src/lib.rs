@@ -25,7 +25,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
-use quadmanip_core::env::{ActionMode, EnvConfig, Termination};
+use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats, N_REWARD_TERMS, Termination};
 use quadmanip_core::kinematics::{IkOptions, Pose, fk, ik};
 use quadmanip_core::task::TaskKind;
 use quadmanip_core::{Error, Model, PlantConfig};
@@ -271,13 +271,14 @@ impl PyVecEnv {
                 .collect(),
         )
     }
-    /// Reward terms of the last step (num_envs, 8), in `spec.reward_terms` order.
+    /// Reward terms of the last step (num_envs, n_terms), in `spec.reward_terms` order.
     fn reward_terms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let n = self.batch.len();
-        let v: Vec<f64> = (0..n)
-            .flat_map(|i| self.batch.info(i).map_or([0.0; 8], |x| x.reward_terms))
-            .collect();
-        mat2(py, v, n, 8)
+        mat2(
+            py,
+            self.batch.reward_term_rows(),
+            self.batch.len(),
+            N_REWARD_TERMS,
+        )
     }
     /// Termination code per env: −1 none, 0 success, 1 crash, 2 tilt, 3 out_of_bounds,
     /// 4 diverged, 5 dropped.
@@ -308,19 +309,15 @@ impl PyVecEnv {
             vec1(py, (0..n).map(|i| info(i).ori_err).collect()),
         )
     }
-    /// Statistics of episodes that ended in the last step (num_envs, 8): return, length,
-    /// success, final_pos_err, final_ori_err, settling_time, effort_rms, chattering;
-    /// NaN rows for envs whose episode did not end.
+    /// Statistics of episodes that ended in the last step (num_envs, len(episode_fields())),
+    /// columns as `episode_fields()`; NaN rows for envs whose episode did not end.
     fn episode_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let n = self.batch.len();
-        let mut v = Vec::with_capacity(n * 8);
-        for i in 0..n {
-            match self.batch.info(i).and_then(|x| x.episode) {
-                Some(e) => v.extend_from_slice(&e.to_array()),
-                None => v.extend_from_slice(&[f64::NAN; 8]),
-            }
-        }
-        mat2(py, v, n, 8)
+        mat2(
+            py,
+            self.batch.episode_stat_rows(),
+            self.batch.len(),
+            EpisodeStats::WIDTH,
+        )
     }
     /// An RGB frame (height, width, 3) of env `index`.
     #[pyo3(signature = (index = 0, width = 480, height = 360))]
@@ -360,7 +357,22 @@ impl PyVecEnv {
             .map_err(py_err)
         })
     }
-    /// Per-segment (position, orientation) mean final errors of `Track-v0` for env `index`.
+    /// What the analytic reference policy's work costs per agent step in env `index`'s
+    /// action mode, measured in Rust on copies of the env (median of 5 blocks of `calls`
+    /// calls, one thread), as JSON: `decision_ns` (the control-rate decision), `inner_call_ns`
+    /// (one physics-rate controller call), `inner_calls` (per agent step).
+    #[pyo3(signature = (index = 0, calls = 2000))]
+    fn reference_cost_json(&self, py: Python<'_>, index: usize, calls: usize) -> PyResult<String> {
+        guarded(|| {
+            let env = self
+                .batch
+                .env(index)
+                .ok_or_else(|| input_err("index", format!("no env {index}")))?;
+            let c = py.detach(|| env.reference_cost(calls.clamp(1, 1_000_000)));
+            serde_json::to_string(&c).map_err(|e| PyValueError::new_err(e.to_string()))
+        })
+    }
+    /// Per-segment (position, orientation) mean final errors of `Track-v1` for env `index`.
     fn track_final_errors(&self, index: usize) -> PyResult<Vec<(f64, f64)>> {
         self.batch
             .env(index)
@@ -679,7 +691,7 @@ fn task_ids() -> Vec<&'static str> {
 /// Names of the columns of `VecEnv.episode_stats()`.
 #[pyfunction]
 fn episode_fields() -> Vec<&'static str> {
-    quadmanip_core::env::EpisodeStats::FIELDS.to_vec()
+    EpisodeStats::FIELDS.to_vec()
 }
 
 /// Action modes known to the core.
@@ -700,7 +712,7 @@ fn default_config_json(task: &str, action_mode: &str) -> PyResult<String> {
 /// `(summary JSON, log, column names)` of [`paper_scenario`].
 type ScenarioOutput<'py> = (String, Bound<'py, PyArray2<f64>>, Vec<&'static str>);
 
-/// The paper's §5 scenario (the `Track-v0` schedule: 70 s, 150 g picked at 15 s and released
+/// The paper's §5 scenario (the `Track-v1` schedule: 70 s, 150 g picked at 15 s and released
 /// at 55 s) with the `dob` or `fmrlc` controller at 1 kHz. Returns the summary as JSON, the
 /// log (rows every `1000/log_hz` physics steps) and its column names.
 #[pyfunction]

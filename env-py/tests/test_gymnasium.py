@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode
 import quadmanip
 from quadmanip import errors
 
-TASKS = ["quadmanip/Reach-v0", "quadmanip/PickPlace-v0", "quadmanip/Track-v0"]
+TASKS = ["quadmanip/Reach-v1", "quadmanip/PickPlace-v1", "quadmanip/Track-v1"]
 MODES = ["motor", "dob", "setpoint"]
 
 
@@ -41,7 +41,7 @@ def test_sb3_env_checker_passes(env_id, mode):
 
 
 def test_single_env_reward_terms_sum_and_info():
-    env = gym.make("quadmanip/PickPlace-v0", action_mode="setpoint")
+    env = gym.make("quadmanip/PickPlace-v1", action_mode="setpoint")
     obs, info = env.reset(seed=3)
     assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape
     for _ in range(50):
@@ -53,7 +53,7 @@ def test_single_env_reward_terms_sum_and_info():
 
 def test_make_vec_next_step_autoreset_by_value():
     venv = gym.make_vec(
-        "quadmanip/Reach-v0", num_envs=3, vectorization_mode="vector_entry_point", episode_seconds=0.2
+        "quadmanip/Reach-v1", num_envs=3, vectorization_mode="vector_entry_point", episode_seconds=0.2
     )
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs, _ = venv.reset(seed=11)
@@ -71,7 +71,7 @@ def test_make_vec_next_step_autoreset_by_value():
 
 def test_make_vec_same_step_keeps_final_obs():
     venv = gym.make_vec(
-        "quadmanip/Reach-v0",
+        "quadmanip/Reach-v1",
         num_envs=2,
         vectorization_mode="vector_entry_point",
         autoreset_mode="same_step",
@@ -90,7 +90,7 @@ def test_make_vec_same_step_keeps_final_obs():
 
 
 def test_disabled_autoreset_uses_reset_mask():
-    venv = quadmanip.QuadmanipVectorEnv("Reach-v0", num_envs=2, autoreset_mode="disabled", episode_seconds=0.04)
+    venv = quadmanip.QuadmanipVectorEnv("Reach-v1", num_envs=2, autoreset_mode="disabled", episode_seconds=0.04)
     venv.reset(seed=0)
     a = np.zeros((2, 6), np.float32)
     venv.step(a)
@@ -104,7 +104,7 @@ def test_disabled_autoreset_uses_reset_mask():
 
 def test_seeding_by_value():
     def run(seed):
-        venv = gym.make_vec("quadmanip/PickPlace-v0", num_envs=4, vectorization_mode="vector_entry_point", action_mode="motor")
+        venv = gym.make_vec("quadmanip/PickPlace-v1", num_envs=4, vectorization_mode="vector_entry_point", action_mode="motor")
         obs, _ = venv.reset(seed=seed)
         rng = np.random.default_rng(0)
         out = [obs]
@@ -118,13 +118,13 @@ def test_seeding_by_value():
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not np.array_equal(a[0], c[0])
     # Same seed, single env == env 0 of a batch.
-    env = quadmanip.QuadmanipEnv("PickPlace-v0", action_mode="motor")
+    env = quadmanip.QuadmanipEnv("PickPlace-v1", action_mode="motor")
     o, _ = env.reset(seed=5)
     assert np.array_equal(o, a[0][0])
 
 
 def test_bad_input_raises_typed_errors_and_keeps_state():
-    env = quadmanip.QuadmanipEnv("Reach-v0", action_mode="motor")
+    env = quadmanip.QuadmanipEnv("Reach-v1", action_mode="motor")
     obs, _ = env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(np.zeros(5, np.float32))
@@ -135,21 +135,21 @@ def test_bad_input_raises_typed_errors_and_keeps_state():
     with pytest.raises(errors.InvalidInputError):
         env.step("not an action")
     # Nothing changed: the next valid step starts from the same state.
-    o2, *_ = quadmanip.QuadmanipEnv("Reach-v0", action_mode="motor").reset(seed=0)
+    o2, *_ = quadmanip.QuadmanipEnv("Reach-v1", action_mode="motor").reset(seed=0)
     assert np.array_equal(o2, obs)
     with pytest.raises(errors.ConfigError, match="reach.pos_tolx"):
-        gym.make("quadmanip/Reach-v0", reach={"pos_tolx": 1.0})
+        gym.make("quadmanip/Reach-v1", reach={"pos_tolx": 1.0})
     with pytest.raises(errors.ConfigError, match="body.mass"):
-        gym.make("quadmanip/Reach-v0", plant={"body": {"mass": -1.0}})
+        gym.make("quadmanip/Reach-v1", plant={"body": {"mass": -1.0}})
     with pytest.raises(errors.InvalidInputError, match="action mode"):
-        gym.make("quadmanip/Reach-v0", action_mode="torque")
+        gym.make("quadmanip/Reach-v1", action_mode="torque")
     with pytest.raises(errors.InvalidInputError, match="unknown task"):
         quadmanip.QuadmanipEnv("Fly-v0")
     assert issubclass(errors.ConfigError, ValueError)
 
 
 def test_reference_policy_predict_matches_env_reference():
-    venv = gym.make_vec("quadmanip/Reach-v0", num_envs=4, vectorization_mode="vector_entry_point", action_mode="setpoint")
+    venv = gym.make_vec("quadmanip/Reach-v1", num_envs=4, vectorization_mode="vector_entry_point", action_mode="setpoint")
     policy = quadmanip.DOBPolicy(venv)
     obs, _ = venv.reset(seed=2)
     successes = 0
@@ -162,7 +162,7 @@ def test_reference_policy_predict_matches_env_reference():
 
 
 def test_render_frames():
-    env = gym.make("quadmanip/PickPlace-v0", render_mode="rgb_array", render_width=160, render_height=120)
+    env = gym.make("quadmanip/PickPlace-v1", render_mode="rgb_array", render_width=160, render_height=120)
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8

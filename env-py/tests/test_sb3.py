@@ -12,7 +12,7 @@ from quadmanip.sb3 import make_vec_env
 
 
 def test_same_step_reset_with_terminal_observation_and_time_limit():
-    venv = make_vec_env("quadmanip/Reach-v0", num_envs=3, action_mode="dob", episode_seconds=0.2)
+    venv = make_vec_env("quadmanip/Reach-v1", num_envs=3, action_mode="dob", episode_seconds=0.2)
     venv.seed(4)
     obs = venv.reset()
     assert obs.shape == (3, venv.observation_space.shape[0])
@@ -30,7 +30,7 @@ def test_same_step_reset_with_terminal_observation_and_time_limit():
 
 
 def test_termination_is_not_time_limit():
-    venv = make_vec_env("quadmanip/Reach-v0", num_envs=1, action_mode="motor")
+    venv = make_vec_env("quadmanip/Reach-v1", num_envs=1, action_mode="motor")
     venv.reset()
     up = np.ones((1, 6), np.float32)
     up[:, 4:] = 0.0
@@ -44,13 +44,13 @@ def test_termination_is_not_time_limit():
 
 
 def test_seed_get_set_attr_env_method_render():
-    venv = make_vec_env("Reach-v0", num_envs=2, render_mode="rgb_array", render_width=64, render_height=48)
+    venv = make_vec_env("Reach-v1", num_envs=2, render_mode="rgb_array", render_width=64, render_height=48)
     venv.seed(7)
     a = venv.reset()
     venv.seed(7)
     b = venv.reset()
     assert np.array_equal(a, b)
-    assert venv.get_attr("task") == ["Reach-v0", "Reach-v0"]
+    assert venv.get_attr("task") == ["Reach-v1", "Reach-v1"]
     venv.set_attr("foo", 3, indices=[1])
     assert venv.get_attr("foo") == [None, 3]
     ref = venv.env_method("reference_action")
@@ -63,7 +63,7 @@ def test_seed_get_set_attr_env_method_render():
 
 
 def test_under_vecnormalize_and_vecmonitor():
-    venv = VecNormalize(VecMonitor(make_vec_env("Reach-v0", num_envs=4, episode_seconds=0.2)))
+    venv = VecNormalize(VecMonitor(make_vec_env("Reach-v1", num_envs=4, episode_seconds=0.2)))
     obs = venv.reset()
     policy = quadmanip.DOBPolicy(venv)
     episodes = 0
@@ -76,12 +76,12 @@ def test_under_vecnormalize_and_vecmonitor():
 
 
 def _subproc_env(i):
-    return lambda: quadmanip.QuadmanipEnv("Reach-v0", action_mode="dob")
+    return lambda: quadmanip.QuadmanipEnv("Reach-v1", action_mode="dob")
 
 
 def test_subproc_vec_env_after_fork_does_not_deadlock():
     # Use rayon in the parent first, so that its pool threads exist when SB3 forks.
-    parent = make_vec_env("Reach-v0", num_envs=64)
+    parent = make_vec_env("Reach-v1", num_envs=64)
     parent.reset()
     parent.step(np.zeros((64, 6), np.float32))
     venv = SubprocVecEnv([_subproc_env(i) for i in range(2)], start_method="fork")
@@ -93,7 +93,7 @@ def test_subproc_vec_env_after_fork_does_not_deadlock():
     q = ctx.Queue()
 
     def child():
-        v = make_vec_env("Reach-v0", num_envs=16)
+        v = make_vec_env("Reach-v1", num_envs=16)
         v.reset()
         o, *_ = v.step(np.zeros((16, 6), np.float32))
         q.put(o.sum())
@@ -102,7 +102,7 @@ def test_subproc_vec_env_after_fork_does_not_deadlock():
     p.start()
     p.join(60)
     assert p.exitcode == 0
-    v = make_vec_env("Reach-v0", num_envs=16)
+    v = make_vec_env("Reach-v1", num_envs=16)
     v.reset()
     o, *_ = v.step(np.zeros((16, 6), np.float32))
     assert q.get(timeout=5) == o.sum()
@@ -114,7 +114,7 @@ def test_ppo_smoke_trains_on_the_native_vecenv():
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    venv = VecMonitor(make_vec_env("Reach-v0", num_envs=8, action_mode="dob", seed=0))
+    venv = VecMonitor(make_vec_env("Reach-v1", num_envs=8, action_mode="dob", seed=0))
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=2, seed=0, device="cpu", verbose=0)
     model.learn(total_timesteps=3072)
     obs = venv.reset()

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use quadmanip_core::Error;
 use quadmanip_core::batch::{AutoReset, Batch};
-use quadmanip_core::env::{ActionMode, EnvConfig, Termination};
+use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats, N_REWARD_TERMS, Termination};
 use quadmanip_core::task::TaskKind;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
@@ -205,16 +205,6 @@ pub fn step_response(b: &Batch) -> StepResponse {
     let n = b.len();
     let (od, ad) = (b.spec().obs_dim, b.spec().act_dim);
     let info = |i| b.info(i).copied().unwrap_or_default();
-    let mut terms = Vec::with_capacity(8 * n);
-    let mut stats = Vec::with_capacity(8 * n);
-    for i in 0..n {
-        let x = info(i);
-        terms.extend_from_slice(&x.reward_terms);
-        match x.episode {
-            Some(e) => stats.extend_from_slice(&e.to_array()),
-            None => stats.extend_from_slice(&[f64::NAN; 8]),
-        }
-    }
     StepResponse {
         obs: Some(tensor_f32(&[n, od], b.observations())),
         rewards: Some(tensor_f64(&[n], b.rewards())),
@@ -227,7 +217,7 @@ pub fn step_response(b: &Batch) -> StepResponse {
         was_reset: Some(tensor_bool(
             &(0..n).map(|i| b.was_reset(i)).collect::<Vec<_>>(),
         )),
-        reward_terms: Some(tensor_f64(&[n, 8], &terms)),
+        reward_terms: Some(tensor_f64(&[n, N_REWARD_TERMS], &b.reward_term_rows())),
         termination_codes: Some(tensor_i8(
             &(0..n)
                 .map(|i| Termination::code_of(info(i).termination))
@@ -244,7 +234,10 @@ pub fn step_response(b: &Batch) -> StepResponse {
             &[n],
             &(0..n).map(|i| info(i).ori_err).collect::<Vec<_>>(),
         )),
-        episode_stats: Some(tensor_f64(&[n, 8], &stats)),
+        episode_stats: Some(tensor_f64(
+            &[n, EpisodeStats::WIDTH],
+            &b.episode_stat_rows(),
+        )),
         reference_action: Some(tensor_f32(&[n, ad], b.reference_actions())),
     }
 }

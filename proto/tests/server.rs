@@ -87,7 +87,7 @@ async fn remote_steps_are_bitwise_identical_to_in_process() {
     let srv = start(Limits::default(), None).await;
     let mut c = client(&srv.addr).await;
     let spec = c
-        .create_session(create("PickPlace-v0", "motor", 4, 9, "same_step"))
+        .create_session(create("PickPlace-v1", "motor", 4, 9, "same_step"))
         .await
         .unwrap()
         .into_inner();
@@ -160,7 +160,7 @@ async fn every_error_has_its_code_and_names_the_field() {
     let srv = start(limits, None).await;
     let mut c = client(&srv.addr).await;
     let id = c
-        .create_session(create("Reach-v0", "dob", 2, 0, ""))
+        .create_session(create("Reach-v1", "dob", 2, 0, ""))
         .await
         .unwrap()
         .into_inner()
@@ -205,7 +205,7 @@ async fn every_error_has_its_code_and_names_the_field() {
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().contains("task"));
-    let mut r = create("Reach-v0", "dob", 1, 0, "");
+    let mut r = create("Reach-v1", "dob", 1, 0, "");
     r.config_json = r#"{"reach": {"pos_tolx": 1}}"#.into();
     let e = c.create_session(r).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
@@ -238,15 +238,15 @@ async fn every_error_has_its_code_and_names_the_field() {
     assert_eq!(e.code(), Code::NotFound);
     // Limits: RESOURCE_EXHAUSTED.
     let e = c
-        .create_session(create("Reach-v0", "dob", 9, 0, ""))
+        .create_session(create("Reach-v1", "dob", 9, 0, ""))
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted);
-    c.create_session(create("Reach-v0", "dob", 1, 0, ""))
+    c.create_session(create("Reach-v1", "dob", 1, 0, ""))
         .await
         .unwrap();
     let e = c
-        .create_session(create("Reach-v0", "dob", 1, 0, ""))
+        .create_session(create("Reach-v1", "dob", 1, 0, ""))
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted);
@@ -283,7 +283,7 @@ async fn streaming_steps_in_order_and_a_dead_client_frees_its_session() {
     let srv = start(Limits::default(), None).await;
     let mut c = client(&srv.addr).await;
     let id = c
-        .create_session(create("Reach-v0", "setpoint", 3, 1, ""))
+        .create_session(create("Reach-v1", "setpoint", 3, 1, ""))
         .await
         .unwrap()
         .into_inner()
@@ -341,7 +341,7 @@ async fn idle_sessions_are_closed() {
     .await;
     let mut c = client(&srv.addr).await;
     let id = c
-        .create_session(create("Reach-v0", "dob", 1, 0, ""))
+        .create_session(create("Reach-v1", "dob", 1, 0, ""))
         .await
         .unwrap()
         .into_inner()
@@ -357,7 +357,7 @@ async fn fuzzed_requests_never_crash_the_server() {
     let srv = start(Limits::default(), None).await;
     let mut c = client(&srv.addr).await;
     let id = c
-        .create_session(create("Reach-v0", "motor", 2, 0, ""))
+        .create_session(create("Reach-v1", "motor", 2, 0, ""))
         .await
         .unwrap()
         .into_inner()

@@ -13,7 +13,7 @@ use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::control::{
     ControllerKind, DobGains, FmrlcGains, GainPreset, eq33_check, eq33_table,
 };
-use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::env::{ActionMode, EnvConfig, SeedStream};
 use quadmanip_core::eval::evaluate_reference;
 use quadmanip_core::scenario::{ScenarioConfig, run_controller, run_dob, write_trajectory_csv};
 use quadmanip_core::task::TaskKind;
@@ -56,7 +56,7 @@ enum OnOff {
 enum Command {
     /// Evaluates the reference policy on seeded episodes of an environment.
     Eval {
-        /// Task id: Reach-v0, PickPlace-v0, Track-v0 (or quadmanip/…).
+        /// Task id: Reach-v1, PickPlace-v1, Track-v1 (or quadmanip/…).
         #[arg(long)]
         task: String,
         /// Action mode: motor, dob, setpoint (default: dob for --policy dob, setpoint for
@@ -74,6 +74,7 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Configuration overrides as a JSON object, e.g. '{"noise": {"enabled": true}}'.
+        /// Episodes come from the held-out evaluation stream unless it sets `seed_stream`.
         #[arg(long, default_value = "{}")]
         set: String,
         /// Worker threads (default: all cores).
@@ -98,7 +99,7 @@ enum Command {
     /// Renders a frame of an environment (binary PPM) after some reference-policy steps.
     Render {
         /// Task id.
-        #[arg(long, default_value = "PickPlace-v0")]
+        #[arg(long, default_value = "PickPlace-v1")]
         task: String,
         /// Action mode.
         #[arg(long, default_value = "setpoint")]
@@ -181,6 +182,11 @@ fn env_config(task: &str, mode: &str, set: &str) -> Result<EnvConfig, Error> {
     EnvConfig::with_overrides(task, mode, &ov)
 }
 
+/// Whether the JSON object `set` (already accepted by [`env_config`]) has the top-level `key`.
+fn overrides_key(set: &str, key: &str) -> bool {
+    serde_json::from_str::<serde_json::Value>(set).is_ok_and(|v| v.get(key).is_some())
+}
+
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Eval {
@@ -215,6 +221,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             let mut cfg = env_config(&task, &mode, &set)?;
             cfg.controller = kind;
+            // Evaluation draws held-out episodes unless the overrides choose the stream.
+            if !overrides_key(&set, "seed_stream") {
+                cfg.seed_stream = SeedStream::Eval;
+            }
             let pool = threads.map(Batch::thread_pool).transpose()?;
             let t0 = std::time::Instant::now();
             let r = evaluate_reference(cfg, episodes, seed, 256, pool)?;

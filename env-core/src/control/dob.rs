@@ -117,21 +117,24 @@ impl DobGains {
         }
     }
 
-    /// The `tuned50` preset: the same structure with every loop slowed so that the whole
-    /// controller, run at 50 Hz with zero-order-hold outputs, still stabilises the plant
-    /// (σ loop ω_n ≈ 5.5 rad/s, joints ≈ 6.3 rad/s, X/Y ≈ 1 rad/s).
+    /// The `tuned50` preset: the gains of the whole controller run at 50 Hz with
+    /// zero-order-hold outputs on the measurement of each control period (the `motor`-mode
+    /// reference policy): σ loop ω_n ≈ 10 rad/s, X/Y ≈ 2.3 rad/s, joints ≈ 6 rad/s, slow DOB
+    /// bandwidths. Found by a (1+4) evolution strategy from the earlier, slower preset on the
+    /// success of the three tasks with the paper's noise (training seeds), then checked on
+    /// held-out episodes (README, "Reference policy").
     pub fn tuned50() -> Self {
         Self {
             mn_zeta: [1.3, 1.3, 1.3, 0.03, 0.005, 0.002],
-            kp_zeta: [1.0, 1.0, 8.0, 3.0, 40.0, 40.0],
-            kd_zeta: [1.5, 1.5, 5.0, 3.0, 10.0, 10.0],
-            g_zeta: [1.0, 1.0, 2.0, 1.5, 8.0, 8.0],
-            gv_zeta: [10.0, 10.0, 10.0, 6.0, 25.0, 25.0],
-            mn_sigma: [0.02, 0.02],
-            kp_sigma: [30.0, 30.0],
-            kd_sigma: [8.0, 8.0],
-            g_sigma: [2.0, 2.0],
-            gv_sigma: [20.0, 20.0],
+            kp_zeta: [5.1, 5.1, 11.3, 23.3, 40.6, 33.3],
+            kd_zeta: [2.7, 2.7, 4.6, 25.7, 7.6, 4.4],
+            g_zeta: [1.0, 1.0, 1.2, 0.67, 5.3, 8.4],
+            gv_zeta: [8.5, 8.5, 6.7, 4.6, 135.0, 16.3],
+            mn_sigma: [0.031, 0.031],
+            kp_sigma: [102.0, 102.0],
+            kd_sigma: [11.0, 11.0],
+            g_sigma: [1.4, 1.4],
+            gv_sigma: [39.0, 39.0],
             max_tilt: 0.6,
         }
     }

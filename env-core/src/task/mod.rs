@@ -1,4 +1,5 @@
-//! Task definitions (SPEC §5): `Reach-v0`, `PickPlace-v0`, `Track-v0`.
+//! Task definitions (SPEC §5): `Reach-v1`, `PickPlace-v1`, `Track-v1` (the `-v0` versions
+//! measured the observation at one physics step per control period; see CHANGELOG.md).
 //!
 //! A task decides the initial state, the goal the end-effector is to reach (which the
 //! observation and reward refer to), success, and the reference planner that the analytic
@@ -22,14 +23,14 @@ pub use track::TrackConfig;
 /// Which task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
 pub enum TaskKind {
-    /// `Reach-v0`.
-    #[serde(rename = "Reach-v0")]
+    /// `Reach-v1`.
+    #[serde(rename = "Reach-v1")]
     Reach,
-    /// `PickPlace-v0`.
-    #[serde(rename = "PickPlace-v0")]
+    /// `PickPlace-v1`.
+    #[serde(rename = "PickPlace-v1")]
     PickPlace,
-    /// `Track-v0`.
-    #[serde(rename = "Track-v0")]
+    /// `Track-v1`.
+    #[serde(rename = "Track-v1")]
     Track,
 }
 
@@ -37,12 +38,12 @@ impl TaskKind {
     /// All tasks.
     pub const ALL: [TaskKind; 3] = [TaskKind::Reach, TaskKind::PickPlace, TaskKind::Track];
 
-    /// The versioned id, e.g. `Reach-v0`.
+    /// The versioned id, e.g. `Reach-v1`.
     pub fn id(&self) -> &'static str {
         match self {
-            TaskKind::Reach => "Reach-v0",
-            TaskKind::PickPlace => "PickPlace-v0",
-            TaskKind::Track => "Track-v0",
+            TaskKind::Reach => "Reach-v1",
+            TaskKind::PickPlace => "PickPlace-v1",
+            TaskKind::Track => "Track-v1",
         }
     }
 
@@ -54,16 +55,24 @@ impl TaskKind {
 
 impl std::str::FromStr for TaskKind {
     type Err = Error;
-    /// Accepts `Reach-v0`, `quadmanip/Reach-v0` and the short `reach` (likewise the others).
+    /// Accepts `Reach-v1`, `quadmanip/Reach-v1` and the short `reach` (likewise the others).
     fn from_str(s: &str) -> Result<Self> {
         let id = s.strip_prefix("quadmanip/").unwrap_or(s);
         match id {
-            "Reach-v0" | "reach" => Ok(TaskKind::Reach),
-            "PickPlace-v0" | "pick_place" | "pickplace" => Ok(TaskKind::PickPlace),
-            "Track-v0" | "track" => Ok(TaskKind::Track),
+            "Reach-v1" | "reach" => Ok(TaskKind::Reach),
+            "PickPlace-v1" | "pick_place" | "pickplace" => Ok(TaskKind::PickPlace),
+            "Track-v1" | "track" => Ok(TaskKind::Track),
+            "Reach-v0" | "PickPlace-v0" | "Track-v0" => Err(Error::input(
+                "task",
+                format!(
+                    "`{id}` was replaced by `{}-v1`: the observation is now measured over the \
+                     control period (see CHANGELOG.md)",
+                    id.trim_end_matches("-v0")
+                ),
+            )),
             other => Err(Error::input(
                 "task",
-                format!("unknown task `{other}` (known: Reach-v0, PickPlace-v0, Track-v0)"),
+                format!("unknown task `{other}` (known: Reach-v1, PickPlace-v1, Track-v1)"),
             )),
         }
     }

@@ -1,4 +1,4 @@
-//! `PickPlace-v0`: reach the object's grasp pose, close the gripper (grasp succeeds when the
+//! `PickPlace-v1`: reach the object's grasp pose, close the gripper (grasp succeeds when the
 //! true end-effector is within `grasp_pos_tol` / `grasp_ori_tol` of it), carry the object —
 //! whose mass is randomised — to the place pose, and open the gripper there (success when
 //! within `place_pos_tol` / `place_ori_tol`; opening anywhere else drops the object and ends
@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::GoalSampling;
 
-/// Settings of `PickPlace-v0`.
+/// Settings of `PickPlace-v1`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PickPlaceConfig {
@@ -31,6 +31,14 @@ pub struct PickPlaceConfig {
     /// The reference closes/opens after its measured error has stayed within 75 % of the
     /// tolerances for this long (s).
     pub reference_settle_time: f64,
+    /// End the episode (terminated) on success. Off, the episode runs to its time limit with
+    /// the place pose as the goal after the release (the benchmark measures the release
+    /// transient and the steady state that way).
+    pub terminate_on_success: bool,
+    /// Time after the grasp during which the goal stays at the grasp pose before it moves to
+    /// the place pose (s); 0 by default. The benchmark sets it to measure the pick transient
+    /// against a fixed target.
+    pub carry_delay: f64,
 }
 
 impl Default for PickPlaceConfig {
@@ -56,6 +64,8 @@ impl Default for PickPlaceConfig {
             place_ori_tol: 10f64.to_radians(),
             reference_move_time: 3.0,
             reference_settle_time: 0.3,
+            terminate_on_success: true,
+            carry_delay: 0.0,
         }
     }
 }

@@ -1,4 +1,4 @@
-//! `Reach-v0`: from a randomised hover, bring the end-effector to a random reachable pose;
+//! `Reach-v1`: from a randomised hover, bring the end-effector to a random reachable pose;
 //! success when the position error stays below `pos_tol` (2 cm) and the orientation error
 //! below `ori_tol` (5°) for `hold_time` (0.5 s).
 
@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::GoalSampling;
 
-/// Settings of `Reach-v0`.
+/// Settings of `Reach-v1`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReachConfig {

@@ -1,4 +1,4 @@
-//! `Track-v0`: the paper's §5 scenario as an environment — the same targets, timing,
+//! `Track-v1`: the paper's §5 scenario as an environment — the same targets, timing,
 //! 150 g pick at 15 s and release at 55 s, and measurement noise as `quadmanip paper`.
 //! The payload is handled by the schedule, not by the agent. Success: every segment's mean
 //! end-effector error over its last second below 1 cm and 3°.
@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::scenario::ScenarioConfig;
 
-/// Settings of `Track-v0`.
+/// Settings of `Track-v1`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrackConfig {

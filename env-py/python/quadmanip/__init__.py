@@ -1,11 +1,11 @@
 """quadmanip: vectorised RL environments of the Quadrotor Manipulation System.
 
-``import quadmanip`` registers ``quadmanip/Reach-v0``, ``quadmanip/PickPlace-v0`` and
-``quadmanip/Track-v0`` with Gymnasium::
+``import quadmanip`` registers ``quadmanip/Reach-v1``, ``quadmanip/PickPlace-v1`` and
+``quadmanip/Track-v1`` with Gymnasium::
 
     import gymnasium as gym, quadmanip
-    env = gym.make("quadmanip/Reach-v0", action_mode="dob", render_mode="rgb_array")
-    venv = gym.make_vec("quadmanip/Reach-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    env = gym.make("quadmanip/Reach-v1", action_mode="dob", render_mode="rgb_array")
+    venv = gym.make_vec("quadmanip/Reach-v1", num_envs=64, vectorization_mode="vector_entry_point")
 
 SB3: :func:`quadmanip.sb3.make_vec_env`. Reference policy: :class:`DOBPolicy`. Kinematics and
 dynamics for analysis: :class:`Model`.

@@ -64,7 +64,7 @@ class QuadmanipEnv(gym.Env):
 
     def __init__(
         self,
-        task: str = "Reach-v0",
+        task: str = "Reach-v1",
         action_mode: str = "dob",
         render_mode: str | None = None,
         render_width: int = 480,
@@ -145,7 +145,7 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
 
     def __init__(
         self,
-        task: str = "Reach-v0",
+        task: str = "Reach-v1",
         num_envs: int = 1,
         action_mode: str = "dob",
         autoreset_mode: str | AutoresetMode = "next_step",

@@ -1,8 +1,8 @@
 """Remote environments over gRPC (``quadmanip-server``), with the same Gymnasium and SB3
 interfaces as the in-process ones::
 
-    venv = quadmanip.remote.make_vec("127.0.0.1:50051", "quadmanip/Reach-v0", num_envs=256)
-    sb3_env = quadmanip.remote.make_sb3_vec_env("127.0.0.1:50051", "Reach-v0", num_envs=16)
+    venv = quadmanip.remote.make_vec("127.0.0.1:50051", "quadmanip/Reach-v1", num_envs=256)
+    sb3_env = quadmanip.remote.make_sb3_vec_env("127.0.0.1:50051", "Reach-v1", num_envs=16)
 
 A session with a batch of envs lives on the server for as long as the env object (``close()``
 ends it). Seeds, steps and rewards are bitwise identical to the in-process path. Tensors
@@ -231,7 +231,7 @@ class RemoteBatch:
 
 def make_vec(
     address: str,
-    env_id: str = "quadmanip/Reach-v0",
+    env_id: str = "quadmanip/Reach-v1",
     num_envs: int = 1,
     action_mode: str = "dob",
     autoreset_mode: str = "next_step",
@@ -256,7 +256,7 @@ def make_vec(
 
 def make_sb3_vec_env(
     address: str,
-    env_id: str = "quadmanip/Reach-v0",
+    env_id: str = "quadmanip/Reach-v1",
     num_envs: int = 1,
     action_mode: str = "dob",
     seed: int = 0,

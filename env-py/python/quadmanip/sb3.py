@@ -23,7 +23,7 @@ class QuadmanipSB3VecEnv(VecEnv):
 
     def __init__(
         self,
-        task: str = "Reach-v0",
+        task: str = "Reach-v1",
         num_envs: int = 1,
         action_mode: str = "dob",
         seed: int = 0,
@@ -147,8 +147,8 @@ class QuadmanipSB3VecEnv(VecEnv):
         return self._native.reference_actions()
 
 
-def make_vec_env(env_id: str = "quadmanip/Reach-v0", num_envs: int = 1, **kwargs: Any) -> QuadmanipSB3VecEnv:
-    """``num_envs`` envs of ``env_id`` (``quadmanip/Reach-v0`` or ``Reach-v0``) as an SB3 VecEnv."""
+def make_vec_env(env_id: str = "quadmanip/Reach-v1", num_envs: int = 1, **kwargs: Any) -> QuadmanipSB3VecEnv:
+    """``num_envs`` envs of ``env_id`` (``quadmanip/Reach-v1`` or ``Reach-v1``) as an SB3 VecEnv."""
     return QuadmanipSB3VecEnv(task=env_id, num_envs=num_envs, **kwargs)
 
 

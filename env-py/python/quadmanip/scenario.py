@@ -1,4 +1,4 @@
-"""The paper's §5 scenario run in Rust (the ``Track-v0`` schedule) with DOB or FMRLC."""
+"""The paper's §5 scenario run in Rust (the ``Track-v1`` schedule) with DOB or FMRLC."""
 
 from __future__ import annotations
 
