@@ -46,7 +46,7 @@ def json_object(flag: str, text: str) -> dict[str, Any]:
 
 
 def task_name(task: str) -> str:
-    """``quadmanip/Reach-v0`` or ``Reach-v0`` -> ``Reach-v0``; anything else is a UsageError."""
+    """``quadmanip/Reach-v1`` or ``Reach-v1`` -> ``Reach-v1``; anything else is a UsageError."""
     known = list(quadmanip.task_ids())
     short = task.removeprefix("quadmanip/")
     if short not in known:
@@ -98,6 +98,25 @@ def versions() -> dict[str, str]:
         "numpy": numpy.__version__,
         "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
     }
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` as strict JSON values: NaN and inf as null, numpy scalars as Python numbers."""
+    import math
+
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
 
 
 def write_json(path: Path, obj: Any) -> None:

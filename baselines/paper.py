@@ -2,7 +2,7 @@
 
     python -m baselines.paper --out results/paper [--seed 0] [--no-noise]
 
-Both controllers run at 1 kHz on the `Track-v0` schedule (70 s through the paper's operating
+Both controllers run at 1 kHz on the `Track-v1` schedule (70 s through the paper's operating
 regions, 150 g picked at 15 s and released at 55 s, the paper's measurement noise), in Rust.
 Writes into ``--out``:
 - ``fig4_joint_space.png``: quadrotor/joint-space response ``X, Y, Z, φ, θ, ψ, θ1, θ2`` against
@@ -11,7 +11,7 @@ Writes into ``--out``:
 - ``fig6_efforts.png``: the control efforts ``F1..F4, τ1, τ2`` (Fig. 6);
 - ``table.md`` / ``table.json``: tracking errors per segment, peak deviation and recovery after
   the pick and the release, control effort (RMS), chattering (total variation of the inputs
-  per second), compute time per controller call and the DOB/FMRLC ratio, and the ``Track-v0``
+  per second), compute time per controller call and the DOB/FMRLC ratio, and the ``Track-v1``
   environment's own episode statistics for both controllers (set points from its reference).
 """
 
@@ -44,13 +44,13 @@ def run_scenarios(noise: bool, seed: int) -> dict[str, dict[str, Any]]:
 
 
 def track_env_stats(noise: bool, seed: int) -> dict[str, dict[str, Any]]:
-    """One `Track-v0` episode per controller in setpoint mode, driven by the env's reference."""
+    """One `Track-v1` episode per controller in setpoint mode, driven by the env's reference."""
     from quadmanip.sb3 import make_vec_env
 
     stats = {}
     for c in CONTROLLERS:
         env = make_vec_env(
-            "Track-v0", num_envs=1, action_mode="setpoint", seed=seed, controller=c, noise={"enabled": noise}
+            "Track-v1", num_envs=1, action_mode="setpoint", seed=seed, controller=c, noise={"enabled": noise}
         )
         env.reset()
         while True:
@@ -138,7 +138,7 @@ def fmt_table(m: dict[str, dict[str, Any]], env: dict[str, dict[str, Any]], nois
         "times are means over the 70 000 calls of the run on this machine."
     )
     if env:
-        lines += ["", "`Track-v0` episode (setpoint mode, the env's reference set points, same seed):", ""]
+        lines += ["", "`Track-v1` episode (setpoint mode, the env's reference set points, same seed):", ""]
         lines += ["| | success | final pos err | effort RMS | chattering (TV/s) | outcome |", "|---|---|---:|---:|---:|---|"]
         for c in CONTROLLERS:
             e = env[c]
@@ -147,6 +147,18 @@ def fmt_table(m: dict[str, dict[str, Any]], env: dict[str, dict[str, Any]], nois
                 f"| {e['effort_rms']:.3f} | {e['chattering']:.2f} | {e['outcome']} |"
             )
     return "\n".join(lines) + "\n"
+
+
+# Angles (rad) that wrap at ±π in the log; plotted unwrapped so a wrap is not drawn as a jump.
+ANGLES = {"phi", "theta", "psi", "phi_e", "theta_e", "psi_e"}
+
+
+def continuous(y: np.ndarray, like: np.ndarray | None = None) -> np.ndarray:
+    """``y`` without 2π jumps: within half a turn of ``like`` (its reference) if given, else
+    unwrapped. (Near θ_e = ±90° the Z-Y-X angles φ_e, ψ_e are singular and still move fast.)"""
+    if like is None:
+        return np.unwrap(y)
+    return like + np.angle(np.exp(1j * (y - like)))
 
 
 def plots(runs: dict[str, dict[str, Any]], out: Path) -> list[Path]:
@@ -162,13 +174,18 @@ def plots(runs: dict[str, dict[str, Any]], out: Path) -> list[Path]:
         n = len(panels)
         fig, axes = plt.subplots((n + 1) // 2, 2, figsize=(13, 2.3 * ((n + 1) // 2)), sharex=True)
         for ax, (key, label, scale) in zip(axes.flat, panels):
+            angle = key in ANGLES
+            ref = None
+            if refs and key in refs:
+                log, col = runs["dob"]["log"], runs["dob"]["col"]
+                ref = np.unwrap(log[:, col[refs[key]]]) if angle else log[:, col[refs[key]]]
             for c in reversed(CONTROLLERS):  # DOB drawn over FMRLC
                 log, col = runs[c]["log"], runs[c]["col"]
                 t = log[:, col["t"]]
-                ax.plot(t, scale * log[:, col[key]], color=COLORS[c], lw=0.7, label=c.upper())
-            if refs and key in refs:
-                log, col = runs["dob"]["log"], runs["dob"]["col"]
-                ax.plot(log[:, col["t"]], scale * log[:, col[refs[key]]], "k--", lw=0.8, label="reference")
+                y = continuous(log[:, col[key]], ref) if angle else log[:, col[key]]
+                ax.plot(t, scale * y, color=COLORS[c], lw=0.7, label=c.upper())
+            if ref is not None:
+                ax.plot(runs["dob"]["log"][:, runs["dob"]["col"]["t"]], scale * ref, "k--", lw=0.8, label="reference")
             for e in events:
                 ax.axvline(e, color="0.6", lw=0.6, ls=":")
             ax.set_ylabel(label, fontsize=8)
@@ -236,7 +253,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, required=True, help="output directory")
     ap.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
     ap.add_argument("--no-noise", action="store_true", help="without the paper's measurement noise")
-    ap.add_argument("--no-env", action="store_true", help="skip the Track-v0 environment episodes")
+    ap.add_argument("--no-env", action="store_true", help="skip the Track-v1 environment episodes")
     return ap.parse_args(argv)
 
 

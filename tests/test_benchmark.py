@@ -1,0 +1,155 @@
+"""``baselines.benchmark`` end to end on its ``quick`` suite: the report and what it measures,
+the held-out protocol, transients, argument errors."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from test_baselines import cli
+
+import quadmanip
+from baselines import metrics
+from baselines.benchmark import SWEEPS
+from baselines.policies import Policy, rollout
+
+
+def test_the_quick_benchmark_writes_the_report_and_tells_policies_apart(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- benchmark:Reach-v1:begin -->\nold\n<!-- benchmark:Reach-v1:end -->\nrest\n")
+    out = tmp_path / "b"
+    r = cli(
+        "benchmark", "--task", "Reach-v1", "--suite", "quick", "--policy", "dob", "--policy", "dob:dob",
+        "--json", "--out", str(out), "--readme", str(readme),
+    )
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    for f in ("report.md", "report.json", "error_vs_time.png", "sweeps.png"):
+        assert (out / f).stat().st_size > 1000, f
+    assert json.loads((out / "report.json").read_text()) == rep
+    assert rep["protocol"]["seed_stream"] == "eval" and rep["protocol"]["episodes"] == 8
+    assert rep["protocol"]["overrides"]["reach"]["terminate_on_success"] is False
+    dob, pd = rep["policies"]
+    assert (dob["policy"], pd["policy"]) == ("dob (1 kHz)", "dob:dob")
+    for p in (dob, pd):
+        assert p["success_rate"] == 1.0
+        for k in metrics.SUMMARY:
+            lo, hi = p[f"{k}_ci"]
+            assert lo <= p[k] + 1e-12 and p[k] <= hi + 1e-12, (k, p[k], lo, hi)
+        assert 0 < p["effort_above_hover_rms"] < 1.0  # the hover thrust (2.9 N) is not in it
+        assert p["compute_us_per_action"] > 0 and p["inner_calls_per_action"] == 20
+    # Full horizon: the steady state is far inside the 2 cm tolerance, and the 1 kHz DOB is
+    # measurably more precise than its 50 Hz outer loop.
+    assert dob["steady_pos_err_mm_mean"] < 3.0
+    assert dob["steady_pos_err_mm_mean"] < pd["steady_pos_err_mm_mean"]
+    assert set(rep["sweeps"]) == set(SWEEPS)
+    for key, sw in rep["sweeps"].items():
+        assert len(sw["values"]) >= 5, key
+        assert min(sw["values"]) == (0.8 if key == "mass_scale" else 0.0)
+        for lab in ("dob (1 kHz)", "dob:dob"):
+            assert len(sw[lab]["success_rate"]) == len(sw["values"])
+            assert len(sw[lab]["steady_pos_err_mm_mean"]) == len(sw["values"])
+    # Sweeps that matter degrade the DOB: 40 ms of input delay and 8 m/s of wind.
+    assert rep["sweeps"]["latency_s"]["dob (1 kHz)"]["success_rate"][-1] < 0.5
+    assert rep["sweeps"]["wind_mps"]["dob (1 kHz)"]["steady_pos_err_mm_mean"][-1] > 10.0
+    text = readme.read_text()
+    assert text.startswith("intro\n") and text.endswith("rest\n") and "old" not in text
+    assert "| `dob (1 kHz)` | 100 %" in text
+
+
+def test_track_transients_are_measured_against_the_segment_target(tmp_path):
+    r = cli(
+        "benchmark", "--task", "Track-v1", "--suite", "quick", "--episodes", "2", "--policy", "dob",
+        "--sweep", "payload_kg", "--json", "--out", str(tmp_path),
+    )
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    t = rep["transient"]["dob (1 kHz)"]
+    assert t["pick_episodes"] == 2 and t["release_episodes"] == 2
+    # The paper scenario's figures (README): ~29 mm peaks, back within 1 cm in 1.5-3.5 s.
+    assert 15 < t["pick_peak_mm"] < 45 and 15 < t["release_peak_mm"] < 45, t
+    assert 0.5 < t["pick_recovery_s"] < 5 and 0.5 < t["release_recovery_s"] < 5, t
+    assert (tmp_path / "transient.png").stat().st_size > 1000
+
+
+def test_pick_place_transients_hold_the_grasp_pose(tmp_path):
+    r = cli(
+        "benchmark", "--task", "PickPlace-v1", "--suite", "quick", "--episodes", "4", "--policy", "dob",
+        "--no-sweeps", "--json",
+    )
+    assert r.returncode == 0, r.stderr
+    t = json.loads(r.stdout)["transient"]["dob (1 kHz)"]
+    assert t["pick_episodes"] == 4 and t["release_episodes"] == 4, t
+    assert 0 < t["pick_peak_mm"] < 30 and 0 < t["release_peak_mm"] < 40, t
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--suite", "huge"], "--suite: unknown suite 'huge'"),
+        (["--sweep", "gravity"], "--sweep: unknown sweep 'gravity'"),
+        (["--set", '{"seed_stream": "train"}'], "held-out 'eval' stream"),
+        (["--episodes", "0"], "--episodes: must be in 1..=10000"),
+        (["--task", "Reach-v0"], "--task: unknown task 'Reach-v0'"),
+        (["--policy", "dob", "--readme", "/nonexistent/README.md", "--no-sweeps", "--episodes", "1"], "--readme: no such file"),
+    ],
+)
+def test_benchmark_argument_errors_are_named(args, needle):
+    r = cli("benchmark", *args)
+    assert r.returncode == 2, r.stderr
+    assert needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_every_policy_runs_the_same_held_out_episodes():
+    # Whatever the action mode or controller, episode i starts in the same state with the same
+    # goal, drawn from the evaluation stream, not the training one.
+    a = rollout(Policy("dob", "Reach-v1", {}), 6, 3)
+    b = rollout(Policy("dob:motor", "Reach-v1", {}), 6, 3)
+    assert a.config["seed_stream"] == "eval" == b.config["seed_stream"]
+
+    def first_obs(mode: str, **cfg):
+        env = quadmanip.QuadmanipVectorEnv("Reach-v1", num_envs=6, action_mode=mode, **cfg)
+        obs, _ = env.reset(seed=3)
+        names = list(env.obs_names)
+        return obs[:, names.index("X") : names.index("dtheta2_goal_q") + 1]
+
+    eval_dob, eval_motor = first_obs("dob", seed_stream="eval"), first_obs("motor", seed_stream="eval")
+    train_dob = first_obs("dob")
+    np.testing.assert_array_equal(eval_dob, eval_motor)
+    assert not any((row == train_dob).all(axis=1).any() for row in eval_dob)
+
+
+def test_training_refuses_the_evaluation_stream(tmp_path):
+    r = cli("train", "--set", '{"seed_stream": "eval"}', "--timesteps", "64", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "seed_stream" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_steady_state_and_settling_are_read_from_the_whole_horizon():
+    from baselines.policies import Rollout
+
+    dt = 0.02
+    t = np.arange(500) * dt
+    # Episode 0 settles at 3 s and holds 5 mm; episode 1 leaves the band again at 9 s; episode 2
+    # crashes at 4 s.
+    pos = np.stack([np.where(t < 3, 0.1, 0.005), np.where((t < 3) | (t > 9), 0.1, 0.005), np.full(500, 0.2)], 1)
+    pos[200:, 2] = np.nan
+    ori = np.zeros_like(pos)
+    run = Rollout(
+        dt=dt, pos_err=pos, ori_err=ori, success=np.zeros_like(pos, bool), grasp=np.zeros_like(pos, bool),
+        stats={"success": np.array([1.0, 0, 0]), "overshoot": np.zeros(3), "effort_above_hover_rms": np.ones(3),
+               "chattering": np.ones(3)},
+        lengths=np.array([500, 500, 200]), outcomes=["truncated", "truncated", "crash"], config={},
+    )
+    m = metrics.episode_metrics(run)
+    assert m["steady_pos_err_mm"][0] == pytest.approx(5.0)
+    assert m["steady_pos_err_mm"][1] == pytest.approx(51.55)  # the last 2 s include the exit
+    assert m["steady_pos_err_mm"][2] == pytest.approx(200.0)  # the last 2 s before the crash
+    assert m["settling_time_s"][0] == pytest.approx(3.0 + dt)
+    assert math.isnan(m["settling_time_s"][1]) and math.isnan(m["settling_time_s"][2])
+    s = metrics.summarize(m, reps=200)
+    assert s["success_rate"] == pytest.approx(1 / 3) and s["settled_episodes"] == 1
+    lo, hi = s["success_rate_ci"]
+    assert 0.0 <= lo < 1 / 3 < hi <= 1.0
