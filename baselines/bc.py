@@ -22,9 +22,18 @@ def _mean_actions(policy, obs: torch.Tensor) -> torch.Tensor:
     return policy.get_distribution(obs).distribution.mean
 
 
-def warm_start(model, venv, *, rounds: int = 4, steps_per_round: int = 50_000, epochs: int = 10,
-               batch_size: int = 1024, learning_rate: float = 1e-3, log_std: float | None = -2.0,
-               log=print) -> dict[str, Any]:
+def warm_start(
+    model,
+    venv,
+    *,
+    rounds: int = 4,
+    steps_per_round: int = 50_000,
+    epochs: int = 10,
+    batch_size: int = 1024,
+    learning_rate: float = 1e-3,
+    log_std: float | None = -2.0,
+    log=print,
+) -> dict[str, Any]:
     """DAgger on ``venv`` (the training VecEnv stack; its base must offer
     ``reference_actions()``). Returns a summary (steps, final imitation loss, seconds)."""
     base = venv.unwrapped
@@ -71,7 +80,12 @@ def warm_start(model, venv, *, rounds: int = 4, steps_per_round: int = 50_000, e
         with torch.no_grad():
             policy.log_std.fill_(float(log_std))
     model.num_timesteps += steps
-    return {"steps": steps, "samples": int(sum(len(a) for a in xs)), "imitation_mse": loss_v, "seconds": time.monotonic() - t0}
+    return {
+        "steps": steps,
+        "samples": int(sum(len(a) for a in xs)),
+        "imitation_mse": loss_v,
+        "seconds": time.monotonic() - t0,
+    }
 
 
 def actor_parameters(policy):

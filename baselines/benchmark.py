@@ -36,8 +36,9 @@ import platform
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -226,7 +227,9 @@ def transient_table(report: dict[str, Any]) -> str:
             n, rec = t[f"{kind}_episodes"], t[f"{kind}_recovered"]
             cells.append("–" if not n else f"{t[f'{kind}_peak_mm']:.1f}")
             cells.append(
-                "–" if not n else (f"{t[f'{kind}_recovery_s']:.2f}" if rec else "never") + f" ({rec}/{n} back within 1 cm)"
+                "–"
+                if not n
+                else (f"{t[f'{kind}_recovery_s']:.2f}" if rec else "never") + f" ({rec}/{n} back within 1 cm)"
             )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -249,7 +252,9 @@ def markdown(report: dict[str, Any]) -> str:
         "",
     ]
     for r in report["policies"]:
-        out.append(f"- `{r['policy']}`: {r['action_mode']} mode; outcomes {r['outcomes']}; compute = {r['compute_note']}")
+        out.append(
+            f"- `{r['policy']}`: {r['action_mode']} mode; outcomes {r['outcomes']}; compute = {r['compute_note']}"
+        )
     if report.get("transient"):
         out += ["", "## Pick and release transients", "", transient_table(report)]
         if report["task"].startswith("PickPlace"):
@@ -301,7 +306,9 @@ def plots(report: dict[str, Any], curves: dict[str, Any], out: Path) -> None:
         for c, key in enumerate(keys):
             sw = report["sweeps"][key]
             for lab in labels:
-                axes[0, c].plot(sw["values"], [100 * v for v in sw[lab]["success_rate"]], "o-", color=colors[lab], label=lab)
+                axes[0, c].plot(
+                    sw["values"], [100 * v for v in sw[lab]["success_rate"]], "o-", color=colors[lab], label=lab
+                )
                 axes[1, c].plot(sw["values"], sw[lab]["steady_pos_err_mm_mean"], "o-", color=colors[lab])
             axes[0, c].set_ylim(-5, 105)
             axes[0, c].set_title(key, fontsize=9)
@@ -356,7 +363,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--task", default="Reach-v1", help="Gymnasium id (quadmanip/Reach-v1) or short id (Reach-v1)")
     ap.add_argument(
-        "--policy", action="append", default=None, help="model.zip | run dir | models/NAME | dob | dob:MODE | fmrlc (repeatable)"
+        "--policy",
+        action="append",
+        default=None,
+        help="model.zip | run dir | models/NAME | dob | dob:MODE | fmrlc (repeatable)",
     )
     ap.add_argument("--suite", default="standard", help=f"one of {', '.join(SUITES)}")
     ap.add_argument("--episodes", type=int, default=None, help="episodes per policy (default: the suite's)")
@@ -429,14 +439,18 @@ def run(args: argparse.Namespace) -> int:
             for o in r.outcomes:
                 outcomes[o] = outcomes.get(o, 0) + 1
             row["outcomes"] = outcomes
-            row["per_episode"] = {k: [None if not np.isfinite(x) else float(x) for x in v.astype(float)] for k, v in per_ep.items()}
+            row["per_episode"] = {
+                k: [None if not np.isfinite(x) else float(x) for x in v.astype(float)] for k, v in per_ep.items()
+            }
             results.append(row)
             t = (np.arange(r.pos_err.shape[0]) + 1) * r.dt
             time_curves[p.label] = (t, 1e3 * band(r.pos_err), np.degrees(band(r.ori_err)))
             if task.startswith(("Track", "PickPlace")):
                 tr_run = r
                 if task.startswith("PickPlace"):
-                    tr_run = rollout(p, episodes, args.seed, deep_merge(base, {"pick_place": {"carry_delay": PICK_HOLD_S}}))
+                    tr_run = rollout(
+                        p, episodes, args.seed, deep_merge(base, {"pick_place": {"carry_delay": PICK_HOLD_S}})
+                    )
                 transients[p.label], transient_curves[p.label] = transient_summary(task, tr_run)
         sweep_out: dict[str, Any] = {}
         for key in sweeps:

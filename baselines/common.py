@@ -6,8 +6,9 @@ import json
 import platform
 import sys
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, NoReturn
+from typing import Any, NoReturn
 
 import quadmanip
 
@@ -78,7 +79,7 @@ def load_hyperparams(algo: str, task: str, mode: str, path: Path = HYPERPARAMS) 
     out.update({k: v for k, v in task_t.items() if k not in ACTION_MODES})
     mode_t = task_t.get(mode, {})
     if not isinstance(mode_t, dict):
-        raise UsageError(f"--hyperparams: [{algo}.\"{task}\".{mode}] must be a table")
+        raise UsageError(f'--hyperparams: [{algo}."{task}".{mode}] must be a table')
     out.update(mode_t)
     return out
 

@@ -33,7 +33,12 @@ PROG = "python -m baselines.evaluate"
 def run_policy(policy: Policy, episodes: int, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
     r = rollout(policy, episodes, seed, overrides)
     per_ep = metrics.episode_metrics(r)
-    row: dict[str, Any] = {"policy": policy.label, "spec": policy.spec, "action_mode": policy.mode, "episodes": episodes}
+    row: dict[str, Any] = {
+        "policy": policy.label,
+        "spec": policy.spec,
+        "action_mode": policy.mode,
+        "episodes": episodes,
+    }
     row.update(metrics.summarize(per_ep, reps=0))
     row.update(compute_cost(policy, r))
     outcomes: dict[str, int] = {}
@@ -77,7 +82,9 @@ def plot(results: list[dict[str, Any]], path: Path, task: str) -> None:
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", action="append", default=None, help="model.zip | run dir | dob | dob:MODE | fmrlc (repeatable)")
+    ap.add_argument(
+        "--policy", action="append", default=None, help="model.zip | run dir | dob | dob:MODE | fmrlc (repeatable)"
+    )
     ap.add_argument("--task", default="Reach-v1", help="Gymnasium id (quadmanip/Reach-v1) or short id (Reach-v1)")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)

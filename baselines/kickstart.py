@@ -102,11 +102,21 @@ class KickstartPPO(PPO):
     ``kickstart_coef`` λ at the start, ``kickstart_final`` λ after the anneal (default: the
     same), ``kickstart_anneal`` the fraction of training the linear decay takes."""
 
-    def __init__(self, policy: Any, env: Any, *, kickstart_coef: float = 1.0, kickstart_final: float | None = None,
-                 kickstart_anneal: float = 1.0, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        *,
+        kickstart_coef: float = 1.0,
+        kickstart_final: float | None = None,
+        kickstart_anneal: float = 1.0,
+        **kwargs: Any,
+    ) -> None:
         final = kickstart_coef if kickstart_final is None else kickstart_final
         if not (np.isfinite(kickstart_coef) and kickstart_coef >= 0 and np.isfinite(final) and final >= 0):
-            raise ValueError(f"kickstart_coef and kickstart_final must be finite and >= 0, got {kickstart_coef}, {final}")
+            raise ValueError(
+                f"kickstart_coef and kickstart_final must be finite and >= 0, got {kickstart_coef}, {final}"
+            )
         if not (0.0 < kickstart_anneal <= 1.0):
             raise ValueError(f"kickstart_anneal must be in (0, 1], got {kickstart_anneal}")
         self.kickstart_coef = float(kickstart_coef)

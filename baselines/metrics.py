@@ -23,7 +23,8 @@ aggregated over episodes with a bootstrap 95 % interval:
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -77,7 +78,9 @@ def episode_metrics(run: Rollout) -> dict[str, np.ndarray]:
     return out
 
 
-def bootstrap_ci(values: np.ndarray, stat: Callable[[np.ndarray], float], reps: int, rng: np.random.Generator) -> list[float]:
+def bootstrap_ci(
+    values: np.ndarray, stat: Callable[[np.ndarray], float], reps: int, rng: np.random.Generator
+) -> list[float]:
     """Percentile bootstrap 95 % interval of ``stat`` over the finite ``values``."""
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]

@@ -18,7 +18,6 @@ Writes into ``--out``:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -75,7 +74,9 @@ def metrics(run: dict[str, Any]) -> dict[str, Any]:
             {
                 "span_s": seg["span"],
                 "final_pos_err_mm": None if seg["final_pos_err_m"] is None else 1e3 * seg["final_pos_err_m"],
-                "final_ori_err_deg": None if seg["final_ori_err_rad"] is None else math.degrees(seg["final_ori_err_rad"]),
+                "final_ori_err_deg": None
+                if seg["final_ori_err_rad"] is None
+                else math.degrees(seg["final_ori_err_rad"]),
                 "settling_time_s": seg["settling_time_s"],
             }
             for seg in s["segments"]
@@ -118,12 +119,22 @@ def fmt_table(m: dict[str, dict[str, Any]], env: dict[str, dict[str, Any]], nois
             )
     for z in ("X", "Y", "Z", "psi", "theta1", "theta2"):
         unit, k = ("mm", 1e3) if z in ("X", "Y", "Z") else ("deg", 180 / math.pi)
-        lines.append(f"| RMS tracking error {z} | {k * d['zeta_rms_error'][z]:.2f} {unit} | {k * f['zeta_rms_error'][z]:.2f} {unit} |")
-    for grp, keys in (("rotor thrusts F1..F4", ["F1", "F2", "F3", "F4"]), ("joint torque τ1", ["tau1"]), ("joint torque τ2", ["tau2"])):
+        lines.append(
+            f"| RMS tracking error {z} | {k * d['zeta_rms_error'][z]:.2f} {unit} | {k * f['zeta_rms_error'][z]:.2f} {unit} |"
+        )
+    for grp, keys in (
+        ("rotor thrusts F1..F4", ["F1", "F2", "F3", "F4"]),
+        ("joint torque τ1", ["tau1"]),
+        ("joint torque τ2", ["tau2"]),
+    ):
         de = np.mean([d["effort_rms"][k] for k in keys])
         fe = np.mean([f["effort_rms"][k] for k in keys])
         lines.append(f"| effort RMS, {grp} | {de:.3f} | {fe:.3f} |")
-    for grp, keys in (("rotor thrusts F1..F4", ["F1", "F2", "F3", "F4"]), ("joint torque τ1", ["tau1"]), ("joint torque τ2", ["tau2"])):
+    for grp, keys in (
+        ("rotor thrusts F1..F4", ["F1", "F2", "F3", "F4"]),
+        ("joint torque τ1", ["tau1"]),
+        ("joint torque τ2", ["tau2"]),
+    ):
         dc = np.mean([d["chattering_tv_per_s"][k] for k in keys])
         fc = np.mean([f["chattering_tv_per_s"][k] for k in keys])
         lines.append(f"| chattering (TV/s), {grp} | {dc:.2f} | {fc:.2f} ({fc / dc:.1f}×) |")
@@ -139,7 +150,10 @@ def fmt_table(m: dict[str, dict[str, Any]], env: dict[str, dict[str, Any]], nois
     )
     if env:
         lines += ["", "`Track-v1` episode (setpoint mode, the env's reference set points, same seed):", ""]
-        lines += ["| | success | final pos err | effort RMS | chattering (TV/s) | outcome |", "|---|---|---:|---:|---:|---|"]
+        lines += [
+            "| | success | final pos err | effort RMS | chattering (TV/s) | outcome |",
+            "|---|---|---:|---:|---:|---|",
+        ]
         for c in CONTROLLERS:
             e = env[c]
             lines.append(
@@ -218,7 +232,14 @@ def plots(runs: dict[str, dict[str, Any]], out: Path) -> list[Path]:
         ],
         "Quadrotor/joint-space response (Fig. 4)",
         "fig4_joint_space.png",
-        refs={"X": "X_ref", "Y": "Y_ref", "Z": "Z_ref", "psi": "psi_ref", "theta1": "theta1_ref", "theta2": "theta2_ref"},
+        refs={
+            "X": "X_ref",
+            "Y": "Y_ref",
+            "Z": "Z_ref",
+            "psi": "psi_ref",
+            "theta1": "theta1_ref",
+            "theta2": "theta2_ref",
+        },
     )
     figure(
         [

@@ -60,7 +60,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--resume", action="store_true", help="continue the run in --out")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--set", default="{}", help="env configuration overrides as a JSON object")
-    ap.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (default 1: faster than 2 for these small networks on 2 cores)")
+    ap.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: faster than 2 for these small networks on 2 cores)",
+    )
     return ap.parse_args(argv)
 
 
@@ -92,7 +97,9 @@ def make_env(args: argparse.Namespace, task: str, mode: str, num_envs: int, env_
         from quadmanip.remote import make_sb3_vec_env as remote_vec
 
         token = args.token or os.environ.get("QUADMANIP_TOKEN")
-        return remote_vec(args.remote, task, num_envs=num_envs, action_mode=mode, seed=args.seed, token=token, **env_cfg)
+        return remote_vec(
+            args.remote, task, num_envs=num_envs, action_mode=mode, seed=args.seed, token=token, **env_cfg
+        )
     from quadmanip.sb3 import make_vec_env
 
     # One env thread: the batch step is ~1 % of the time, torch uses the cores.
@@ -178,7 +185,9 @@ def run(args: argparse.Namespace) -> int:
             venv = VecNormalize.load(str(resume_from[1]), venv)
             venv.training = True
         else:
-            venv = VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, clip_obs=10.0, gamma=hp.get("gamma", 0.99))
+            venv = VecNormalize(
+                venv, norm_obs=True, norm_reward=norm_reward, clip_obs=10.0, gamma=hp.get("gamma", 0.99)
+            )
 
     out.mkdir(parents=True, exist_ok=True)
     spec = venv.unwrapped._spec
@@ -213,7 +222,9 @@ def run(args: argparse.Namespace) -> int:
         if kickstart is not None:
             kwargs.update({f"kickstart_{k}": v for k, v in kickstart.items()})
         try:
-            model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
+            model = algo_cls(
+                "MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs
+            )
         except ValueError as e:
             raise UsageError(f"--hyperparams: {e}") from None
     if kickstart is not None:

@@ -44,7 +44,7 @@ def median_rate(fn, work: int, reps: int = 5) -> float:
 def mjcf_from_urdf(urdf: str, cfg: dict) -> str:
     """A MuJoCo model with exactly the URDF's frames and inertias, the rotors as site actuators."""
     root = ET.fromstring(urdf)
-    links = {l.get("name"): l for l in root.findall("link")}
+    links = {link.get("name"): link for link in root.findall("link")}
     joints = {j.get("name"): j for j in root.findall("joint")}
 
     def inertial(name: str) -> str:
@@ -70,13 +70,13 @@ def mjcf_from_urdf(urdf: str, cfg: dict) -> str:
     d = cfg["rotors"]["arm_length"]
     g = cfg["rotors"]["yaw_moment_coeff"]
     sites = [(d, 0), (0, d), (-d, 0), (0, -d)]
-    site_xml = "\n".join(f'<site name="r{i+1}" pos="{x} {y} 0"/>' for i, (x, y) in enumerate(sites))
+    site_xml = "\n".join(f'<site name="r{i + 1}" pos="{x} {y} 0"/>' for i, (x, y) in enumerate(sites))
     yaw = [-g, g, -g, g]
-    act_xml = "\n".join(f'<general site="r{i+1}" gear="0 0 1 0 0 {yaw[i]}"/>' for i in range(4))
+    act_xml = "\n".join(f'<general site="r{i + 1}" gear="0 0 1 0 0 {yaw[i]}"/>' for i in range(4))
     return f"""
 <mujoco model="qms-twin">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -{cfg['gravity']}">
+  <option timestep="0.001" integrator="RK4" gravity="0 0 -{cfg["gravity"]}">
     <flag contact="disable" constraint="disable"/>
   </option>
   <worldbody>
@@ -157,7 +157,9 @@ def main() -> None:
     mj_loop_rate = median_rate(mj_loop, steps // 10)
 
     # --- batch step: Python vs Rust ----------------------------------------------------------
-    venv = gym.make_vec("quadmanip/Reach-v1", num_envs=n_batch, vectorization_mode="vector_entry_point", action_mode="dob")
+    venv = gym.make_vec(
+        "quadmanip/Reach-v1", num_envs=n_batch, vectorization_mode="vector_entry_point", action_mode="dob"
+    )
     venv.reset(seed=0)
     native = venv.unwrapped._native
 
@@ -203,9 +205,13 @@ def main() -> None:
     print(f"{'what':<60} {'rate':>14}")
     for w, r, unit in rows:
         print(f"{w:<60} {r:>14,.0f} {unit}")
-    print(f"Rust RK4 / MuJoCo native RK4:          {result['ratio_rust_over_mujoco_native']:.2f}x  (SPEC target >= 10x)")
+    print(
+        f"Rust RK4 / MuJoCo native RK4:          {result['ratio_rust_over_mujoco_native']:.2f}x  (SPEC target >= 10x)"
+    )
     print(f"Rust RK4 / MuJoCo Python loop:         {result['ratio_rust_over_mujoco_python_loop']:.2f}x")
-    print(f"Rust-stepped / Python-stepped batch:   {result['ratio_python_over_rust_batch']:.3f}x  (SPEC target <= 1.2x)")
+    print(
+        f"Rust-stepped / Python-stepped batch:   {result['ratio_python_over_rust_batch']:.3f}x  (SPEC target <= 1.2x)"
+    )
     print(f"native make_vec / SyncVectorEnv:       {result['ratio_native_over_syncvectorenv']:.1f}x")
 
 

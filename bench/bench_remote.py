@@ -44,7 +44,9 @@ def main() -> None:
     if args.watchdog > 0:
         faulthandler.dump_traceback_later(args.watchdog, exit=True)
     server_bin = os.environ.get("QUADMANIP_SERVER_BIN", str(ROOT / "target" / "release" / "quadmanip-server"))
-    proc = subprocess.Popen([server_bin, "--addr", "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [server_bin, "--addr", "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
     address = proc.stdout.readline().split()[-1]
     try:
         rows = []
@@ -57,7 +59,7 @@ def main() -> None:
             stream = remote.make_vec(address, "Reach-v1", num_envs=n, streaming=True)
             stream.reset(seed=0)
 
-            def run(v):
+            def run(v, steps=steps):
                 def f():
                     for _ in range(steps):
                         v.step(v.unwrapped.reference_actions())
@@ -86,8 +88,8 @@ def main() -> None:
         proc.wait(30)
     print(f"remote (gRPC, loopback) vs in-process, Reach-v1 dob, {os.cpu_count()} cores, median of 5 blocks")
     print(f"{'N':>5} {'in-process':>14} {'unary':>14} {'streaming':>14} {'unary/in':>9} {'stream/in':>10}")
-    for n, l, u, s in rows:
-        print(f"{n:>5} {l:>14,.0f} {u:>14,.0f} {s:>14,.0f} {u / l:>8.0%} {s / l:>9.0%}")
+    for n, local, u, s in rows:
+        print(f"{n:>5} {local:>14,.0f} {u:>14,.0f} {s:>14,.0f} {u / local:>8.0%} {s / local:>9.0%}")
     print(f"round trip, N=1: step {step:.0f} us (in-process {step_local:.0f} us), empty RPC {ping:.0f} us")
     print("SPEC target: remote >= 70 % of in-process at N = 256")
 

@@ -36,7 +36,11 @@ def cli(module: str, *args: str, timeout: float = 600) -> subprocess.CompletedPr
         ("train", ["--set", '{"reach": {"pos_tolx": 1}}', "--out", "{tmp}/x"], "reach.pos_tolx"),
         ("train", ["--remote", "127.0.0.1:1", "--out", "{tmp}/x"], "--remote 127.0.0.1:1"),
         ("evaluate", ["--task", "quadmanip/Nope-v0"], "--task: unknown task 'quadmanip/Nope-v0'"),
-        ("evaluate", ["--policy", "{tmp}/missing/model.zip"], "is neither dob, dob:MODE, fmrlc nor an existing model.zip"),
+        (
+            "evaluate",
+            ["--policy", "{tmp}/missing/model.zip"],
+            "is neither dob, dob:MODE, fmrlc nor an existing model.zip",
+        ),
         ("evaluate", ["--policy", "dob:fly"], "--policy: unknown action mode 'fly' in 'dob:fly'"),
         ("evaluate", ["--policy", "fmrlc:dob"], "FMRLC tracks set points"),
         ("evaluate", ["--episodes", "0"], "--episodes: must be in 1..=10000"),
@@ -65,7 +69,8 @@ def small_hyperparams(tmp_path: Path) -> Path:
     """The shipped Reach-v1 recipe (DAgger warm start, shaping, PPO) at a size for tests."""
     f = tmp_path / "hp.toml"
     f.write_text(
-        (ROOT / "baselines" / "hyperparams.toml").read_text()
+        (ROOT / "baselines" / "hyperparams.toml")
+        .read_text()
         .replace("steps_per_round = 100_000", "steps_per_round = 512")
         .replace("rounds = 8", "rounds = 2")
         .replace("epochs = 20", "epochs = 2")
@@ -80,8 +85,17 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     out = tmp_path / "run"
     hp = small_hyperparams(tmp_path)
     common = [
-        "--task", "quadmanip/Reach-v1", "--num-envs", "4", "--checkpoint-every", "512", "--no-progress",
-        "--hyperparams", str(hp), "--out", str(out),
+        "--task",
+        "quadmanip/Reach-v1",
+        "--num-envs",
+        "4",
+        "--checkpoint-every",
+        "512",
+        "--no-progress",
+        "--hyperparams",
+        str(hp),
+        "--out",
+        str(out),
     ]
     r = cli("train", *common, "--timesteps", "2048")
     assert r.returncode == 0, r.stderr
@@ -114,7 +128,20 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     assert json.loads((out / "config.json").read_text())["kickstart"] == cfg["kickstart"]
 
     ev = tmp_path / "eval"
-    r = cli("evaluate", "--policy", str(out), "--policy", "dob", "--policy", "fmrlc", "--episodes", "3", "--json", "--out", str(ev))
+    r = cli(
+        "evaluate",
+        "--policy",
+        str(out),
+        "--policy",
+        "dob",
+        "--policy",
+        "fmrlc",
+        "--episodes",
+        "3",
+        "--json",
+        "--out",
+        str(ev),
+    )
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)["results"]
     assert [x["spec"] for x in res] == [str(out), "dob", "fmrlc"]
@@ -127,8 +154,20 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
 def test_training_over_grpc(tmp_path, server):
     out = tmp_path / "remote"
     r = cli(
-        "train", "--remote", server.address, "--task", "Reach-v1", "--num-envs", "4",
-        "--timesteps", "2048", "--no-progress", "--hyperparams", str(small_hyperparams(tmp_path)), "--out", str(out),
+        "train",
+        "--remote",
+        server.address,
+        "--task",
+        "Reach-v1",
+        "--num-envs",
+        "4",
+        "--timesteps",
+        "2048",
+        "--no-progress",
+        "--hyperparams",
+        str(small_hyperparams(tmp_path)),
+        "--out",
+        str(out),
     )
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "config.json").read_text())["remote"] == server.address
@@ -157,7 +196,7 @@ def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
 
     f = tmp_path / "hp.toml"
     f.write_text(
-        '[ppo.default]\nn_steps = 64\ngamma = 0.9\nenv = { reward = { ori = 1.0 } }\n'
+        "[ppo.default]\nn_steps = 64\ngamma = 0.9\nenv = { reward = { ori = 1.0 } }\n"
         '[ppo."Reach-v1"]\ngamma = 0.95\nshaping = { weight = 2.0 }\n'
         '[ppo."Reach-v1".motor]\nn_steps = 128\n'
     )
@@ -189,5 +228,16 @@ def test_a_bad_kickstart_table_is_named(tmp_path, table, needle):
     f = tmp_path / "hp.toml"
     f.write_text(table)
     algo = "sac" if table.startswith("[sac") else "ppo"
-    r = cli("train", "--algo", algo, "--hyperparams", str(f), "--timesteps", "64", "--no-progress", "--out", str(tmp_path / "x"))
+    r = cli(
+        "train",
+        "--algo",
+        algo,
+        "--hyperparams",
+        str(f),
+        "--timesteps",
+        "64",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "x"),
+    )
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from test_baselines import cli
 
 import quadmanip
@@ -22,8 +21,20 @@ def test_the_quick_benchmark_writes_the_report_and_tells_policies_apart(tmp_path
     readme.write_text("intro\n<!-- benchmark:Reach-v1:begin -->\nold\n<!-- benchmark:Reach-v1:end -->\nrest\n")
     out = tmp_path / "b"
     r = cli(
-        "benchmark", "--task", "Reach-v1", "--suite", "quick", "--policy", "dob", "--policy", "dob:dob",
-        "--json", "--out", str(out), "--readme", str(readme),
+        "benchmark",
+        "--task",
+        "Reach-v1",
+        "--suite",
+        "quick",
+        "--policy",
+        "dob",
+        "--policy",
+        "dob:dob",
+        "--json",
+        "--out",
+        str(out),
+        "--readme",
+        str(readme),
     )
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
@@ -62,8 +73,20 @@ def test_the_quick_benchmark_writes_the_report_and_tells_policies_apart(tmp_path
 
 def test_track_transients_are_measured_against_the_segment_target(tmp_path):
     r = cli(
-        "benchmark", "--task", "Track-v1", "--suite", "quick", "--episodes", "2", "--policy", "dob",
-        "--sweep", "payload_kg", "--json", "--out", str(tmp_path),
+        "benchmark",
+        "--task",
+        "Track-v1",
+        "--suite",
+        "quick",
+        "--episodes",
+        "2",
+        "--policy",
+        "dob",
+        "--sweep",
+        "payload_kg",
+        "--json",
+        "--out",
+        str(tmp_path),
     )
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
@@ -77,8 +100,17 @@ def test_track_transients_are_measured_against_the_segment_target(tmp_path):
 
 def test_pick_place_transients_hold_the_grasp_pose(tmp_path):
     r = cli(
-        "benchmark", "--task", "PickPlace-v1", "--suite", "quick", "--episodes", "4", "--policy", "dob",
-        "--no-sweeps", "--json",
+        "benchmark",
+        "--task",
+        "PickPlace-v1",
+        "--suite",
+        "quick",
+        "--episodes",
+        "4",
+        "--policy",
+        "dob",
+        "--no-sweeps",
+        "--json",
     )
     assert r.returncode == 0, r.stderr
     t = json.loads(r.stdout)["transient"]["dob (1 kHz)"]
@@ -94,7 +126,10 @@ def test_pick_place_transients_hold_the_grasp_pose(tmp_path):
         (["--set", '{"seed_stream": "train"}'], "held-out 'eval' stream"),
         (["--episodes", "0"], "--episodes: must be in 1..=10000"),
         (["--task", "Reach-v0"], "--task: unknown task 'Reach-v0'"),
-        (["--policy", "dob", "--readme", "/nonexistent/README.md", "--no-sweeps", "--episodes", "1"], "--readme: no such file"),
+        (
+            ["--policy", "dob", "--readme", "/nonexistent/README.md", "--no-sweeps", "--episodes", "1"],
+            "--readme: no such file",
+        ),
     ],
 )
 def test_benchmark_argument_errors_are_named(args, needle):
@@ -138,10 +173,20 @@ def test_steady_state_and_settling_are_read_from_the_whole_horizon():
     pos[200:, 2] = np.nan
     ori = np.zeros_like(pos)
     run = Rollout(
-        dt=dt, pos_err=pos, ori_err=ori, success=np.zeros_like(pos, bool), grasp=np.zeros_like(pos, bool),
-        stats={"success": np.array([1.0, 0, 0]), "overshoot": np.zeros(3), "effort_above_hover_rms": np.ones(3),
-               "chattering": np.ones(3)},
-        lengths=np.array([500, 500, 200]), outcomes=["truncated", "truncated", "crash"], config={},
+        dt=dt,
+        pos_err=pos,
+        ori_err=ori,
+        success=np.zeros_like(pos, bool),
+        grasp=np.zeros_like(pos, bool),
+        stats={
+            "success": np.array([1.0, 0, 0]),
+            "overshoot": np.zeros(3),
+            "effort_above_hover_rms": np.ones(3),
+            "chattering": np.ones(3),
+        },
+        lengths=np.array([500, 500, 200]),
+        outcomes=["truncated", "truncated", "crash"],
+        config={},
     )
     m = metrics.episode_metrics(run)
     assert m["steady_pos_err_mm"][0] == pytest.approx(5.0)

@@ -55,7 +55,14 @@ def test_the_teacher_term_pulls_the_mean_onto_the_reference():
     def mse_after(coef: float) -> float:
         venv = short_reach(4)
         model = KickstartPPO(
-            "MlpPolicy", venv, n_steps=128, batch_size=128, n_epochs=4, learning_rate=1e-3, seed=0, device="cpu",
+            "MlpPolicy",
+            venv,
+            n_steps=128,
+            batch_size=128,
+            n_epochs=4,
+            learning_rate=1e-3,
+            seed=0,
+            device="cpu",
             kickstart_coef=coef,
         )
         model.set_teacher(teacher_of(venv))

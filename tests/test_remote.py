@@ -25,11 +25,11 @@ def test_remote_is_bitwise_identical_to_in_process(server):
     for k in range(80):
         a = rng.uniform(-1, 1, (4, 7)).astype(np.float32) if k % 2 else lv.unwrapped.reference_actions()
         r = rv.step(a)
-        l = lv.step(a)
-        for x, y in zip(r[:4], l[:4]):
+        loc = lv.step(a)
+        for x, y in zip(r[:4], loc[:4]):
             assert x.tobytes() == y.tobytes()
-        assert r[4].keys() == l[4].keys()
-        assert r[4]["reference_action"].tobytes() == l[4]["reference_action"].tobytes()
+        assert r[4].keys() == loc[4].keys()
+        assert r[4]["reference_action"].tobytes() == loc[4]["reference_action"].tobytes()
     frame = rv.unwrapped.render_env(0)
     assert frame.shape == (360, 480, 3)
     rv.close()
@@ -153,9 +153,26 @@ def test_tls_and_token_together(make_server, tmp_path):
 
     cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
     subprocess.run(
-        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=localhost",
-         "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost", "-keyout", str(key), "-out", str(cert)],
-        check=True, capture_output=True,
+        [
+            "openssl",
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-days",
+            "1",
+            "-subj",
+            "/CN=localhost",
+            "-addext",
+            "subjectAltName=IP:127.0.0.1,DNS:localhost",
+            "-keyout",
+            str(key),
+            "-out",
+            str(cert),
+        ],
+        check=True,
+        capture_output=True,
     )
     srv = make_server("--tls-cert", str(cert), "--tls-key", str(key), env={"QUADMANIP_TOKEN": "t"})
     v = remote.make_vec(srv.address, "Reach-v1", num_envs=2, token="t", root_certificates=cert.read_bytes())

@@ -52,13 +52,11 @@ def test_single_env_reward_terms_sum_and_info():
 
 
 def test_make_vec_next_step_autoreset_by_value():
-    venv = gym.make_vec(
-        "quadmanip/Reach-v1", num_envs=3, vectorization_mode="vector_entry_point", episode_seconds=0.2
-    )
+    venv = gym.make_vec("quadmanip/Reach-v1", num_envs=3, vectorization_mode="vector_entry_point", episode_seconds=0.2)
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs, _ = venv.reset(seed=11)
     a = np.zeros((3, 6), np.float32)
-    for k in range(10):
+    for _ in range(10):
         obs, rew, term, trunc, info = venv.step(a)
     assert trunc.all() and not term.any()
     assert "episode_stats" in info and info["_episode_stats"].all()
@@ -81,7 +79,7 @@ def test_make_vec_same_step_keeps_final_obs():
     venv.reset(seed=1)
     tl = venv.unwrapped.obs_names.index("time_left")
     a = np.zeros((2, 6), np.float32)
-    for k in range(10):
+    for _ in range(10):
         obs, rew, term, trunc, info = venv.step(a)
     assert trunc.all()
     assert info["_final_obs"].all()
@@ -104,7 +102,9 @@ def test_disabled_autoreset_uses_reset_mask():
 
 def test_seeding_by_value():
     def run(seed):
-        venv = gym.make_vec("quadmanip/PickPlace-v1", num_envs=4, vectorization_mode="vector_entry_point", action_mode="motor")
+        venv = gym.make_vec(
+            "quadmanip/PickPlace-v1", num_envs=4, vectorization_mode="vector_entry_point", action_mode="motor"
+        )
         obs, _ = venv.reset(seed=seed)
         rng = np.random.default_rng(0)
         out = [obs]
@@ -149,7 +149,9 @@ def test_bad_input_raises_typed_errors_and_keeps_state():
 
 
 def test_reference_policy_predict_matches_env_reference():
-    venv = gym.make_vec("quadmanip/Reach-v1", num_envs=4, vectorization_mode="vector_entry_point", action_mode="setpoint")
+    venv = gym.make_vec(
+        "quadmanip/Reach-v1", num_envs=4, vectorization_mode="vector_entry_point", action_mode="setpoint"
+    )
     policy = quadmanip.DOBPolicy(venv)
     obs, _ = venv.reset(seed=2)
     successes = 0

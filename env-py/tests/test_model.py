@@ -96,7 +96,9 @@ def test_paper_coordinate_dynamics_match_pinocchio(model):
     pm = pin.buildModelFromXML(model.urdf(0.0), pin.JointModelFreeFlyer())
     data = pm.createData()
     for _ in range(30):
-        q = np.concatenate([RNG.uniform(-1, 1, 3), RNG.uniform(-0.6, 0.6, 3), [RNG.uniform(0.2, 2.9), RNG.uniform(-1.2, 1.2)]])
+        q = np.concatenate(
+            [RNG.uniform(-1, 1, 3), RNG.uniform(-0.6, 0.6, 3), [RNG.uniform(0.2, 2.9), RNG.uniform(-1.2, 1.2)]]
+        )
         qd = RNG.uniform(-1, 1, 8)
         J = euler_jacobian(q)
         R = rot_zyx(*q[3:6])

@@ -16,7 +16,9 @@ def test_python_examples_run():
         if "127.0.0.1:50051" not in code:
             exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
             continue
-        proc = subprocess.Popen([str(SERVER), "--addr", "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        proc = subprocess.Popen(
+            [str(SERVER), "--addr", "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+        )
         try:
             address = proc.stdout.readline().split()[-1]
             exec(compile(code.replace("127.0.0.1:50051", address), "README.md", "exec"), {"__name__": "readme"})

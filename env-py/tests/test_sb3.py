@@ -18,7 +18,7 @@ def test_same_step_reset_with_terminal_observation_and_time_limit():
     assert obs.shape == (3, venv.observation_space.shape[0])
     tl = venv.get_attr("obs_names")[0].index("time_left")
     zero = np.zeros((3, 6), np.float32)
-    for k in range(10):
+    for _ in range(10):
         obs, rew, dones, infos = venv.step(zero)
         assert rew.dtype == np.float32
     assert dones.all()

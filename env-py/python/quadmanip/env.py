@@ -42,9 +42,7 @@ def _as_actions(actions: Any, n: int, ad: int) -> np.ndarray:
     except (TypeError, ValueError) as e:
         raise errors.InvalidInputError(f"invalid input `actions`: not numeric: {e}") from None
     if a.size != n * ad:
-        raise errors.InvalidInputError(
-            f"invalid input `actions`: expected {n} x {ad} values, got shape {a.shape}"
-        )
+        raise errors.InvalidInputError(f"invalid input `actions`: expected {n} x {ad} values, got shape {a.shape}")
     return np.ascontiguousarray(a.reshape(n, ad))
 
 
@@ -75,9 +73,7 @@ class QuadmanipEnv(gym.Env):
             raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
         self.render_mode = render_mode
         self._size = (int(render_width), int(render_height))
-        self._native = _NativeVecEnv(
-            _task_id(task), action_mode, 1, 0, "disabled", _config_json(config)
-        )
+        self._native = _NativeVecEnv(_task_id(task), action_mode, 1, 0, "disabled", _config_json(config))
         self.observation_space, self.action_space, self._spec = _spaces(self._native)
         self.task = self._spec["task"]
         self.action_mode = self._spec["action_mode"]
@@ -161,9 +157,7 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         if isinstance(autoreset_mode, AutoresetMode):
             autoreset_mode = {v: k for k, v in self._MODES.items()}[autoreset_mode]
         if autoreset_mode not in self._MODES:
-            raise errors.ConfigError(
-                f"unknown autoreset_mode {autoreset_mode!r} (known: {', '.join(self._MODES)})"
-            )
+            raise errors.ConfigError(f"unknown autoreset_mode {autoreset_mode!r} (known: {', '.join(self._MODES)})")
         if render_mode is not None and render_mode != "rgb_array":
             raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
         if _backend is not None:
@@ -201,9 +195,7 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
                 )
         if isinstance(seed, (list, tuple)):
             if any(s is not None for s in seed[1:]) or len(seed) != self.num_envs:
-                raise errors.InvalidInputError(
-                    "invalid input `seed`: pass one int; env i then draws from (seed, i)"
-                )
+                raise errors.InvalidInputError("invalid input `seed`: pass one int; env i then draws from (seed, i)")
             seed = seed[0]
         if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().generate_state(2, dtype=np.uint64)[0] >> np.uint64(1))

@@ -46,7 +46,9 @@ def _raise(e: grpc.RpcError) -> None:
     code = e.code()
     msg = e.details() or str(code)
     if code == grpc.StatusCode.INVALID_ARGUMENT:
-        cls = errors.ConfigError if "configuration" in msg or "config" in msg.split(":")[0] else errors.InvalidInputError
+        cls = (
+            errors.ConfigError if "configuration" in msg or "config" in msg.split(":")[0] else errors.InvalidInputError
+        )
         raise cls(msg) from None
     if code == grpc.StatusCode.UNAUTHENTICATED:
         raise errors.AuthenticationError(msg, code.name) from None
@@ -154,7 +156,7 @@ class RemoteBatch:
 
     def step(self, actions: np.ndarray):
         req = pb.StepRequest(session_id=self._id, actions=_tensor(actions))
-        if self._requests is not None:
+        if self._requests is not None and self._responses is not None:
             if self._closed:
                 raise errors.RemoteError("this remote env is closed", "CANCELLED")
             self._requests.put(req)
@@ -206,7 +208,8 @@ class RemoteBatch:
 
     def render(self, index: int = 0, width: int = 480, height: int = 360) -> np.ndarray:
         t = self._call(
-            self._stub.Render, pb.RenderRequest(session_id=self._id, index=int(index), width=int(width), height=int(height))
+            self._stub.Render,
+            pb.RenderRequest(session_id=self._id, index=int(index), width=int(width), height=int(height)),
         )
         return _array(t)
 
@@ -245,12 +248,24 @@ def make_vec(
     """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``);
     ``streaming=True`` steps over one bidirectional stream instead of unary calls."""
     backend = RemoteBatch(
-        address, _task_id(env_id), action_mode, num_envs, seed, autoreset_mode, _config_json(config), token,
-        streaming=streaming, root_certificates=root_certificates,
+        address,
+        _task_id(env_id),
+        action_mode,
+        num_envs,
+        seed,
+        autoreset_mode,
+        _config_json(config),
+        token,
+        streaming=streaming,
+        root_certificates=root_certificates,
     )
     return QuadmanipVectorEnv(
-        task=env_id, num_envs=num_envs, action_mode=action_mode, autoreset_mode=autoreset_mode,
-        render_mode=render_mode, _backend=backend,
+        task=env_id,
+        num_envs=num_envs,
+        action_mode=action_mode,
+        autoreset_mode=autoreset_mode,
+        render_mode=render_mode,
+        _backend=backend,
     )
 
 
@@ -267,10 +282,19 @@ def make_sb3_vec_env(
 ) -> QuadmanipSB3VecEnv:
     """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`)."""
     backend = RemoteBatch(
-        address, _task_id(env_id), action_mode, num_envs, seed, "same_step", _config_json(config), token,
+        address,
+        _task_id(env_id),
+        action_mode,
+        num_envs,
+        seed,
+        "same_step",
+        _config_json(config),
+        token,
         root_certificates=root_certificates,
     )
-    return QuadmanipSB3VecEnv(task=env_id, num_envs=num_envs, action_mode=action_mode, seed=seed, render_mode=render_mode, _backend=backend)
+    return QuadmanipSB3VecEnv(
+        task=env_id, num_envs=num_envs, action_mode=action_mode, seed=seed, render_mode=render_mode, _backend=backend
+    )
 
 
 __all__ = ["RemoteBatch", "make_vec", "make_sb3_vec_env"]

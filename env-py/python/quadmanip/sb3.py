@@ -8,7 +8,8 @@ observation of its next episode, and the last one in ``infos[i]["terminal_observ
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
@@ -64,7 +65,7 @@ class QuadmanipSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = _as_actions(actions, self.num_envs, self.action_space.shape[0])
+        self._actions = _as_actions(actions, self.num_envs, int(self._spec["act_dim"]))
 
     def step_wait(self):
         if self._actions is None:
