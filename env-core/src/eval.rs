@@ -54,14 +54,30 @@ fn mean(v: &[f64]) -> f64 {
     }
 }
 
+/// The 95th percentile with linear interpolation between order statistics — numpy's
+/// default, the definition `baselines.metrics.p95` uses too.
 fn p95(v: &[f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    let idx = ((0.95 * (s.len() as f64 - 1.0)).round() as usize).min(s.len() - 1);
-    s[idx]
+    let pos = 0.95 * (s.len() as f64 - 1.0);
+    let (lo, frac) = (pos.floor() as usize, pos.fract());
+    let hi = (lo + 1).min(s.len() - 1);
+    s[lo] + frac * (s[hi] - s[lo])
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn p95_interpolates_like_numpy() {
+        // numpy.percentile(range(1, 11), 95) == 9.55; of [3.0] it is 3.0.
+        let v: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        assert!((super::p95(&v) - 9.55).abs() < 1e-12);
+        assert_eq!(super::p95(&[3.0]), 3.0);
+        assert!(super::p95(&[]).is_nan());
+    }
 }
 
 /// Aggregates finished episodes.
