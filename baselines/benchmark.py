@@ -431,7 +431,7 @@ def run(args: argparse.Namespace) -> int:
         for p in policies:
             r = rollout(p, episodes, args.seed, base)
             dt, episode_seconds = r.dt, float(r.config["episode_seconds"])
-            per_ep = metrics.episode_metrics(r)
+            per_ep = metrics.episode_metrics(r, task)
             row: dict[str, Any] = {"policy": p.label, "spec": p.spec, "action_mode": p.mode, "episodes": episodes}
             row.update(metrics.summarize(per_ep, reps))
             row.update(compute_cost(p, r))
@@ -462,7 +462,7 @@ def run(args: argparse.Namespace) -> int:
                 succ, err = [], []
                 for v in values:
                     r = rollout(p, sweep_eps, args.seed, deep_merge(base, make(v, default_noise)))
-                    per_ep = metrics.episode_metrics(r)
+                    per_ep = metrics.episode_metrics(r, task)
                     succ.append(metrics.mean(per_ep["success"].astype(float)))
                     err.append(metrics.mean(per_ep["steady_pos_err_mm"]))
                 entry[p.label] = {"success_rate": succ, "steady_pos_err_mm_mean": err}
@@ -498,6 +498,9 @@ def run(args: argparse.Namespace) -> int:
         block = [main_table(report)]
         if report["transient"]:
             block += ["", transient_table(report)]
+        if report["sweeps"]:
+            block += ["", f"Sweeps: success / steady position error (mm), {sweep_eps} episodes per value.", ""]
+            block.append(sweep_tables(report))
         replace_readme_block(args.readme, task, "\n".join(block))
     if args.json:
         print(json.dumps(jsonable(report), indent=2))

@@ -32,7 +32,7 @@ PROG = "python -m baselines.evaluate"
 
 def run_policy(policy: Policy, episodes: int, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
     r = rollout(policy, episodes, seed, overrides)
-    per_ep = metrics.episode_metrics(r)
+    per_ep = metrics.episode_metrics(r, policy.task)
     row: dict[str, Any] = {
         "policy": policy.label,
         "spec": policy.spec,

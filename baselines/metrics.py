@@ -11,7 +11,10 @@ aggregated over episodes with a bootstrap 95 % interval:
   episode on success; an episode that failed early (crash, tilt, …) counts with its last 2 s
   before the failure;
 - ``settling_time_s``: the last exit from the ``BAND`` (2 cm, 5°) — the time of the first
-  sample after it; episodes that end outside the band have none (counted apart);
+  sample after it, counted from when the last goal was set (the start on ``Reach-v1``, the
+  carry on ``PickPlace-v1``, the last segment on ``Track-v1``); episodes that end outside the
+  band have none (counted apart). ``time_to_success_s`` has no value on ``Track-v1``, whose
+  success is judged at the end;
 - ``overshoot_mm``: the largest excursion beyond the goal along the direction the end-effector
   came from (the core's ``overshoot``);
 - ``effort_above_hover_rms``: RMS of the applied inputs minus the hover inputs (N, N·m);
@@ -48,9 +51,31 @@ def mean(x: np.ndarray) -> float:
     return float(x.mean()) if x.size else math.nan
 
 
-def episode_metrics(run: Rollout) -> dict[str, np.ndarray]:
-    """Per-episode metrics (one value per env; NaN where a metric has no value)."""
+def last_goal(task: str, run: Rollout) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode, the first sample that measures the error to its last goal, and the time
+    that goal was set (s). Sample ``k`` is taken at the end of agent step ``k + 1``, at
+    ``(k + 1)·dt``."""
     n = run.pos_err.shape[1]
+    first = np.zeros(n, dtype=int)
+    if task.startswith("Track"):
+        last = max(seg["start"] for seg in run.config["track"]["scenario"]["segments"])
+        first[:] = max(0, round(last / run.dt) - 1)
+    elif task.startswith("PickPlace"):
+        hold = round(run.config["pick_place"]["carry_delay"] / run.dt)
+        for i in range(n):
+            g = np.flatnonzero(run.grasp[: int(run.lengths[i]) or None, i])
+            if g.size:
+                first[i] = g[0] + hold
+    set_at = np.where(first > 0, (first + 1) * run.dt, 0.0)
+    return first, set_at
+
+
+def episode_metrics(run: Rollout, task: str) -> dict[str, np.ndarray]:
+    """Per-episode metrics of a run of ``task`` (one value per env; NaN where a metric has
+    no value)."""
+    n = run.pos_err.shape[1]
+    first, set_at = last_goal(task, run)
+    judged_at_end = task.startswith("Track")
     steady_n = max(1, int(round(STEADY_S / run.dt)))
     out: dict[str, np.ndarray] = {
         k: np.full(n, np.nan)
@@ -61,15 +86,16 @@ def episode_metrics(run: Rollout) -> dict[str, np.ndarray]:
         pos = run.pos_err[:length, i]
         ori = run.ori_err[:length, i]
         hit = np.flatnonzero(run.success[:length, i])
-        if hit.size:
+        if hit.size and not judged_at_end:
             out["time_to_success_s"][i] = (hit[0] + 1) * run.dt
         out["steady_pos_err_mm"][i] = 1e3 * float(np.mean(pos[-steady_n:]))
         out["steady_ori_err_deg"][i] = math.degrees(float(np.mean(ori[-steady_n:])))
-        outside = np.flatnonzero((pos >= BAND[0]) | (ori >= BAND[1]))
+        g = min(int(first[i]), length - 1)
+        outside = g + np.flatnonzero((pos[g:] >= BAND[0]) | (ori[g:] >= BAND[1]))
         if outside.size == 0:
-            out["settling_time_s"][i] = 0.0
+            out["settling_time_s"][i] = (g + 1) * run.dt - set_at[i]
         elif outside[-1] < length - 1:
-            out["settling_time_s"][i] = (outside[-1] + 2) * run.dt
+            out["settling_time_s"][i] = (outside[-1] + 2) * run.dt - set_at[i]
     st = run.stats
     out["success"] = st["success"] > 0.5
     out["overshoot_mm"] = 1e3 * st["overshoot"]

@@ -96,6 +96,11 @@ def test_track_transients_are_measured_against_the_segment_target(tmp_path):
     assert 15 < t["pick_peak_mm"] < 45 and 15 < t["release_peak_mm"] < 45, t
     assert 0.5 < t["pick_recovery_s"] < 5 and 0.5 < t["release_recovery_s"] < 5, t
     assert (tmp_path / "transient.png").stat().st_size > 1000
+    # Success is judged at the end of Track, so it has no time to success; settling counts
+    # from the last segment's start (60 s), like the scenario's per-segment settling.
+    p = rep["policies"][0]
+    assert p["time_to_success_s_mean"] is None
+    assert 3 < p["settling_time_s_mean"] < 8, p["settling_time_s_mean"]
 
 
 def test_pick_place_transients_hold_the_grasp_pose(tmp_path):
@@ -188,7 +193,7 @@ def test_steady_state_and_settling_are_read_from_the_whole_horizon():
         outcomes=["truncated", "truncated", "crash"],
         config={},
     )
-    m = metrics.episode_metrics(run)
+    m = metrics.episode_metrics(run, "Reach-v1")
     assert m["steady_pos_err_mm"][0] == pytest.approx(5.0)
     assert m["steady_pos_err_mm"][1] == pytest.approx(51.55)  # the last 2 s include the exit
     assert m["steady_pos_err_mm"][2] == pytest.approx(200.0)  # the last 2 s before the crash
