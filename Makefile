@@ -11,7 +11,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.deps-stamp
 
-.PHONY: all build demo test fmt clippy cargo-test python pytest bench bench-python toolchain clean
+.PHONY: all build demo benchmark test fmt clippy cargo-test python pytest bench bench-python python-lint toolchain clean
 
 all: build
 
@@ -25,9 +25,9 @@ build: toolchain
 
 # The main job (README): the paper's DOB-vs-FMRLC reproduction, an SB3 PPO policy trained on
 # Reach-v1 (dob mode) with the shipped hyperparameters (a DAgger warm start on the DOB's
-# reference action, then PPO with the kickstarting teacher term; about 6 min, at most
-# DEMO_MINUTES), and the learned-vs-DOB-vs-FMRLC evaluation on 100
-# fixed-seed episodes. Everything lands under $(RESULTS)/.
+# reference action, then PPO with the kickstarting teacher term; about 7 min, at most
+# DEMO_MINUTES), and the benchmark of what it trained against the DOB and FMRLC on held-out
+# episodes. Everything lands under $(RESULTS)/.
 DEMO_MINUTES ?= 10
 demo: build python
 	@mkdir -p $(RESULTS)
@@ -43,10 +43,22 @@ demo: build python
 	$(VPY) -m baselines.train --algo ppo --task Reach-v1 --action-mode dob \
 		--time-budget-min $(DEMO_MINUTES) --out $(RESULTS)/runs/reach-ppo-demo
 	@echo
-	@echo "== 4. learned vs DOB vs FMRLC, 100 fixed-seed episodes =="
-	$(VPY) -m baselines.evaluate --task Reach-v1 --episodes 100 --seed 0 \
-		--policy $(RESULTS)/runs/reach-ppo-demo --policy dob:dob --policy dob --policy fmrlc \
-		--out $(RESULTS)/eval-reach
+	@echo "== 4. the benchmark: learned vs DOB vs FMRLC on held-out episodes =="
+	$(VPY) -m baselines.benchmark --task Reach-v1 --suite standard \
+		--policy $(RESULTS)/runs/reach-ppo-demo --policy dob --policy dob:dob --policy fmrlc \
+		--out $(RESULTS)/benchmark-demo
+
+# Every learned-vs-DOB figure of the README: the benchmark of the shipped models/ against the
+# analytic controllers, written into the README's benchmark blocks; reports under
+# $(RESULTS)/benchmark/.
+benchmark: python
+	$(VPY) -m baselines.benchmark --task Reach-v1 --suite standard \
+		--policy models/reach-dob --policy models/reach-dob-seed1 --policy models/reach-dob-seed2 \
+		--policy dob --policy dob:dob --policy fmrlc \
+		--out $(RESULTS)/benchmark/reach --readme README.md
+	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 \
+		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc --no-sweeps \
+		--out $(RESULTS)/benchmark/track --readme README.md
 
 fmt:
 	$(CARGO) fmt --all -- --check
@@ -73,7 +85,13 @@ python: toolchain $(STAMP)
 pytest: python
 	$(VPY) -m pytest env-py/tests tests -q
 
-test: toolchain fmt clippy cargo-test pytest
+# The Python side's lint, format and type checks (ruff.toml, mypy.ini).
+python-lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+test: toolchain fmt clippy cargo-test python-lint pytest
 
 bench:
 	$(CARGO) bench -p quadmanip-core
