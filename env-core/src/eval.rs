@@ -68,18 +68,6 @@ fn p95(v: &[f64]) -> f64 {
     s[lo] + frac * (s[hi] - s[lo])
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn p95_interpolates_like_numpy() {
-        // numpy.percentile(range(1, 11), 95) == 9.55; of [3.0] it is 3.0.
-        let v: Vec<f64> = (1..=10).rev().map(f64::from).collect();
-        assert!((super::p95(&v) - 9.55).abs() < 1e-12);
-        assert_eq!(super::p95(&[3.0]), 3.0);
-        assert!(super::p95(&[]).is_nan());
-    }
-}
-
 /// Aggregates finished episodes.
 pub fn aggregate(
     cfg: &EnvConfig,
@@ -163,4 +151,16 @@ pub fn evaluate_reference(
         _ => "dob",
     };
     Ok(aggregate(&cfg, policy, seed, &all))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn p95_interpolates_like_numpy() {
+        // numpy.percentile(range(1, 11), 95) == 9.55; of [3.0] it is 3.0.
+        let v: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        assert!((super::p95(&v) - 9.55).abs() < 1e-12);
+        assert_eq!(super::p95(&[3.0]), 3.0);
+        assert!(super::p95(&[]).is_nan());
+    }
 }

@@ -1,0 +1,134 @@
+//! Bit-level guard of the env layer: a digest of everything a batch outputs (observations,
+//! rewards, flags, reward terms, episode statistics, reference actions) over fixed rollouts of
+//! every task × action mode. A refactor must leave these bits alone; a change that alters
+//! them on purpose (a task version bump) records the new digests here and says why in its
+//! commit and in CHANGELOG.md.
+
+#![allow(clippy::unwrap_used)]
+
+use quadmanip_core::batch::{AutoReset, Batch};
+use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::rng::Rng;
+use quadmanip_core::task::TaskKind;
+
+/// FNV-1a, 64 bit.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for x in b {
+            self.0 ^= u64::from(*x);
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    fn f32s(&mut self, v: &[f32]) {
+        for x in v {
+            self.bytes(&x.to_bits().to_le_bytes());
+        }
+    }
+    fn f64s(&mut self, v: &[f64]) {
+        for x in v {
+            self.bytes(&x.to_bits().to_le_bytes());
+        }
+    }
+    fn bools(&mut self, v: &[bool]) {
+        for x in v {
+            self.bytes(&[u8::from(*x)]);
+        }
+    }
+}
+
+/// 4 envs: the reference action, and for two of them every eighth step a random one (so that episodes fail
+/// and reset too), with the paper's noise and a little randomisation on; horizons long enough
+/// for PickPlace's grasp and place and Track's pick (15 s) and release (55 s).
+fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
+    let (seconds, steps) = match task {
+        TaskKind::Reach => (3.0, 400),
+        TaskKind::PickPlace => (12.0, 1300),
+        TaskKind::Track => (60.0, 3000),
+    };
+    let ov = serde_json::json!({
+        "noise": {"enabled": true},
+        "randomization": {"mass_scale": [0.9, 1.1], "wind_force": [0.0, 0.3], "gust_std": 0.05},
+        "episode_seconds": seconds,
+    });
+    let cfg = EnvConfig::with_overrides(task, mode, &ov).unwrap();
+    let mut b = Batch::new(cfg, 4, 7, AutoReset::SameStep, None).unwrap();
+    let mut rng = Rng::new(11, 0);
+    let mut h = Fnv::new();
+    // What the rollout went through: grasps, terminations, truncations.
+    let mut seen = [0usize; 3];
+    h.f32s(b.observations());
+    h.f32s(b.reference_actions());
+    for k in 0..steps {
+        // Envs 0 and 1 get a random action every eighth step, 2 and 3 follow the reference.
+        let mut a = b.reference_actions().to_vec();
+        if k % 8 == 1 {
+            let ad = a.len() / 4;
+            for v in &mut a[..2 * ad] {
+                *v = rng.uniform_in(-1.0, 1.0) as f32;
+            }
+        }
+        b.step(&a).unwrap();
+        h.f32s(b.observations());
+        h.f64s(b.rewards());
+        h.bools(b.terminated());
+        h.bools(b.truncated());
+        h.f64s(&b.reward_term_rows());
+        h.f64s(&b.episode_stat_rows());
+        h.f32s(b.reference_actions());
+        h.f32s(b.final_observations());
+        for i in 0..4 {
+            let info = b.info(i).unwrap();
+            seen[0] += usize::from(info.reward_terms[7] > 0.0);
+            seen[1] += usize::from(info.termination.is_some());
+            seen[2] += usize::from(info.truncated);
+        }
+    }
+    (h.0, seen)
+}
+
+/// Recorded on the `-v1` tasks at commit 2ea1db7 (the benchmark issue's final state).
+const DIGESTS: [(TaskKind, ActionMode, u64); 9] = [
+    (TaskKind::Reach, ActionMode::Motor, 0xd6f6a9aa7a1a6592),
+    (TaskKind::Reach, ActionMode::Dob, 0xa2d3c96a907b9c83),
+    (TaskKind::Reach, ActionMode::Setpoint, 0x9750cbc19945b41d),
+    (TaskKind::PickPlace, ActionMode::Motor, 0x172a101f540e277d),
+    (TaskKind::PickPlace, ActionMode::Dob, 0xd9ed753a7b053814),
+    (
+        TaskKind::PickPlace,
+        ActionMode::Setpoint,
+        0x0f78c85598171068,
+    ),
+    (TaskKind::Track, ActionMode::Motor, 0xaf599c1e2d7fc954),
+    (TaskKind::Track, ActionMode::Dob, 0x3b40e71a3bee1f54),
+    (TaskKind::Track, ActionMode::Setpoint, 0xc4e1e5b6630f0b5f),
+];
+
+#[test]
+fn every_output_bit_of_every_task_and_mode_is_unchanged() {
+    let mut wrong = Vec::new();
+    for (task, mode, want) in DIGESTS {
+        let (got, [grasps, terminated, truncated]) = digest(task, mode);
+        // The rollouts reach what they are meant to cover.
+        assert!(
+            truncated > 0,
+            "{task} {mode}: no episode reached its time limit"
+        );
+        if task == TaskKind::PickPlace {
+            assert!(
+                grasps > 0 && terminated > 0,
+                "{task} {mode}: {grasps} grasps, {terminated} ends"
+            );
+        }
+        if got != want {
+            wrong.push(format!(
+                "({task:?}, {mode:?}): 0x{got:016x}, recorded 0x{want:016x}"
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "outputs changed:\n{}", wrong.join("\n"));
+}
