@@ -1,0 +1,62 @@
+//! Decoding the agent's action per mode, and the input delay line.
+
+// Index loops mirror the per-component formulas of the action and observation layouts.
+#![allow(clippy::needless_range_loop)]
+
+use super::Env;
+use crate::dynamics::Inputs;
+
+impl Env {
+    /// Decodes a setpoint action into ζ.
+    pub(super) fn decode_setpoint(&self, a: &[f64]) -> [f64; 6] {
+        let (c, h) = self.setpoint_box();
+        std::array::from_fn(|k| c[k] + a[k] * h[k])
+    }
+
+    pub(super) fn setpoint_box(&self) -> ([f64; 6], [f64; 6]) {
+        let l = &self.shared.config.limits;
+        let j = &self.model.config.joints;
+        let mid = |r: [f64; 2]| 0.5 * (r[0] + r[1]);
+        let half = |r: [f64; 2]| 0.5 * (r[1] - r[0]);
+        (
+            [
+                l.arena_center[0],
+                l.arena_center[1],
+                l.arena_center[2],
+                0.0,
+                mid(j.theta1_range),
+                mid(j.theta2_range),
+            ],
+            [
+                l.arena_half[0],
+                l.arena_half[1],
+                l.arena_half[2],
+                std::f64::consts::PI,
+                half(j.theta1_range),
+                half(j.theta2_range),
+            ],
+        )
+    }
+
+    pub(super) fn decode_motor(&self, a: &[f64]) -> Inputs {
+        let r = &self.model.config.rotors;
+        let tl = self.model.config.joints.torque_limit;
+        Inputs {
+            rotor: std::array::from_fn(|i| {
+                r.thrust_min + 0.5 * (a[i] + 1.0) * (r.thrust_max - r.thrust_min)
+            }),
+            joint: [a[4] * tl, a[5] * tl],
+        }
+    }
+
+    /// The command that reaches the plant now: `cmd` itself, or with an input delay the one
+    /// given that many physics steps ago.
+    pub(super) fn delayed(&mut self, cmd: Inputs) -> Inputs {
+        if self.delay.is_empty() {
+            return cmd;
+        }
+        let out = std::mem::replace(&mut self.delay[self.delay_head], cmd);
+        self.delay_head = (self.delay_head + 1) % self.delay.len();
+        out
+    }
+}

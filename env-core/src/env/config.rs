@@ -1,0 +1,666 @@
+//! What defines an environment: [`EnvConfig`] with every weight, threshold, range and rate as
+//! a documented field, merged from JSON overrides by field name and validated with the
+//! offending field named.
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{ControllerKind, DobGains, FmrlcGains};
+use crate::error::{Error, Result};
+use crate::model::{Model, PlantConfig};
+use crate::task::{PickPlaceConfig, ReachConfig, TaskKind, TrackConfig};
+
+/// Action mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMode {
+    /// Rotor thrusts and joint torques.
+    Motor,
+    /// Desired ζ accelerations for the DOB inner loop.
+    Dob,
+    /// ζ set points for the full DOB controller.
+    Setpoint,
+}
+
+impl ActionMode {
+    /// All modes.
+    pub const ALL: [ActionMode; 3] = [ActionMode::Motor, ActionMode::Dob, ActionMode::Setpoint];
+    /// Lower-case name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ActionMode::Motor => "motor",
+            ActionMode::Dob => "dob",
+            ActionMode::Setpoint => "setpoint",
+        }
+    }
+}
+
+impl std::str::FromStr for ActionMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "motor" => Ok(ActionMode::Motor),
+            "dob" => Ok(ActionMode::Dob),
+            "setpoint" => Ok(ActionMode::Setpoint),
+            other => Err(Error::input(
+                "action_mode",
+                format!("unknown action mode `{other}` (known: motor, dob, setpoint)"),
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for ActionMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Measurement noise of the observation and of the controller's measurements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSettings {
+    /// On or off.
+    pub enabled: bool,
+    /// Mean on every measured position and angle (m, rad).
+    pub mean: f64,
+    /// Standard deviation (m, rad).
+    pub std: f64,
+}
+
+/// Domain randomisation, sampled at every reset. Degenerate ranges (lo = hi) draw nothing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Randomization {
+    /// Scale of every mass (vehicle, servo, links).
+    pub mass_scale: [f64; 2],
+    /// Scale of every rotational inertia.
+    pub inertia_scale: [f64; 2],
+    /// Probability that the motor lag is on in an episode.
+    pub motor_lag_probability: f64,
+    /// Motor lag time constant range (s).
+    pub motor_time_constant: [f64; 2],
+    /// Constant horizontal wind force magnitude range (N), random direction.
+    pub wind_force: [f64; 2],
+    /// Standard deviation of the horizontal gust force (N, Ornstein–Uhlenbeck).
+    pub gust_std: f64,
+    /// Correlation time of the gusts (s).
+    pub gust_time_constant: f64,
+    /// Scale of the sensor noise standard deviation.
+    pub noise_scale: [f64; 2],
+    /// Action latency range, in control steps (inclusive, at most 8).
+    pub latency_steps: [u32; 2],
+    /// An unknown payload held at the end-effector from the start (kg): not in the
+    /// observation (`payload_held` reports the task's object only) and not known to the
+    /// controllers, so it is a disturbance. It adds to the task's object where there is one.
+    pub payload_kg: [f64; 2],
+    /// Mean wind speed range (m/s), horizontal, random direction; with the gusts it acts
+    /// through the drag `F = drag_area·|w − v|·(w − v)` on the air velocity relative to the
+    /// vehicle. No wind (the default) means no drag, as in the paper's model (eq. 14).
+    pub wind_speed: [f64; 2],
+    /// Standard deviation of the horizontal gust speed (m/s, Ornstein–Uhlenbeck per axis at
+    /// the control rate, correlation time `gust_time_constant`).
+    pub wind_gust_std: f64,
+    /// `½·ρ·C_d·A` of the vehicle with its arm (N·s²/m²), used by the wind model.
+    pub drag_area: f64,
+    /// Delay of every input reaching the plant (rotor thrust and joint torque commands),
+    /// range in seconds, rounded to physics steps (at most [`MAX_INPUT_DELAY_S`]). Unlike
+    /// `latency_steps` (the agent's action only), it delays whatever computes the inputs —
+    /// the agent in `motor` mode, the DOB inner loop in `dob` and `setpoint` mode — alike.
+    pub input_delay_s: [f64; 2],
+}
+
+impl Default for Randomization {
+    fn default() -> Self {
+        Self {
+            mass_scale: [1.0, 1.0],
+            inertia_scale: [1.0, 1.0],
+            motor_lag_probability: 0.0,
+            motor_time_constant: [0.02, 0.02],
+            wind_force: [0.0, 0.0],
+            gust_std: 0.0,
+            gust_time_constant: 1.0,
+            noise_scale: [1.0, 1.0],
+            latency_steps: [0, 0],
+            payload_kg: [0.0, 0.0],
+            wind_speed: [0.0, 0.0],
+            wind_gust_std: 0.0,
+            drag_area: 0.03,
+            input_delay_s: [0.0, 0.0],
+        }
+    }
+}
+
+/// Reward weights (every term is a field; see [`REWARD_TERMS`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardWeights {
+    /// `pos = −pos·‖p_ee − p_goal‖` (per m).
+    pub pos: f64,
+    /// `ori = −ori·angle(R_ee, R_goal)` (per rad).
+    pub ori: f64,
+    /// `effort = −effort·mean(a²)`.
+    pub effort: f64,
+    /// `smooth = −smooth·mean((a − a_prev)²)`.
+    pub smooth: f64,
+    /// `alive = alive` every step.
+    pub alive: f64,
+    /// `success = success` on the step the task succeeds.
+    pub success: f64,
+    /// `crash = −crash − n_left·(pos·‖Δp‖ + ori·angle)` on a crash, tilt, out-of-bounds,
+    /// divergence or drop, `n_left` the steps left in the episode: a failure costs at least
+    /// what the rest of the episode would have cost at its final error, so ending an episode
+    /// early never pays.
+    pub crash: f64,
+    /// `grasp = grasp` on the step the object is grasped (`PickPlace-v1`).
+    pub grasp: f64,
+}
+
+impl Default for RewardWeights {
+    fn default() -> Self {
+        Self {
+            pos: 1.0,
+            ori: 0.2,
+            effort: 0.001,
+            smooth: 0.001,
+            alive: 0.0,
+            success: 10.0,
+            crash: 10.0,
+            grasp: 2.0,
+        }
+    }
+}
+
+/// Safety limits that terminate an episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Centre of the arena box (m).
+    pub arena_center: [f64; 3],
+    /// Half-extent of the arena box (m).
+    pub arena_half: [f64; 3],
+    /// The body origin below this height counts as a crash (m).
+    pub min_height: f64,
+    /// Tilt (angle between z_B and Z) above this terminates (rad).
+    pub max_tilt: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            arena_center: [0.0, 0.0, 1.5],
+            arena_half: [3.0, 3.0, 1.5],
+            min_height: 0.05,
+            max_tilt: 1.0,
+        }
+    }
+}
+
+/// Action scaling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionScaling {
+    /// `dob` mode: q̈_des per unit action, `[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]` (m/s², rad/s²).
+    pub acc_scale: [f64; 6],
+    /// `setpoint` mode: duration of the quintic to a new set point (s); default: the task's
+    /// reference move time.
+    pub setpoint_move_time: Option<f64>,
+}
+
+impl Default for ActionScaling {
+    fn default() -> Self {
+        Self {
+            acc_scale: [5.0, 5.0, 5.0, 5.0, 100.0, 100.0],
+            setpoint_move_time: None,
+        }
+    }
+}
+
+/// The analytic reference policy's settings per action mode (SPEC §5: the DOB controller's
+/// action in the current mode). Where the agent acts at the control rate the reference does
+/// too, so its gains are those of a controller sampled at that rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceConfig {
+    /// `motor` mode: the full DOB controller run at the control rate on the agent's
+    /// observations; these gains suit 50 Hz.
+    pub motor_gains: DobGains,
+    /// `dob` mode: outer PD gains K_P (eq. 20) evaluated at the control rate.
+    pub dob_kp: [f64; 6],
+    /// `dob` mode: outer PD gains K_D.
+    pub dob_kd: [f64; 6],
+}
+
+impl Default for ReferenceConfig {
+    fn default() -> Self {
+        Self {
+            motor_gains: DobGains::tuned50(),
+            dob_kp: [2.0, 2.0, 16.0, 2.0, 64.0, 64.0],
+            dob_kd: [2.5, 2.5, 8.0, 3.0, 14.0, 14.0],
+        }
+    }
+}
+
+/// Which episodes an env draws: training and evaluation use disjoint streams, so that no
+/// evaluation episode (initial state, goal, object, noise, disturbances) can be one that a
+/// policy was trained on, whatever seeds are passed ([`Rng::derive`] domains).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, Hash)]
+#[serde(rename_all = "lowercase")]
+pub enum SeedStream {
+    /// The training stream (the default).
+    #[default]
+    Train,
+    /// The held-out stream of `baselines.evaluate`, `baselines.benchmark` and `quadmanip eval`.
+    Eval,
+}
+
+impl SeedStream {
+    /// [`Rng::derive`] domain of the episode generators (initial state, goal, noise).
+    pub(super) fn episode_domain(self) -> u64 {
+        match self {
+            SeedStream::Train => 0,
+            SeedStream::Eval => 2,
+        }
+    }
+    /// Domain of the disturbance generator (payload, wind, delay), kept apart from the
+    /// episode generators so that a disturbance setting never changes which episodes run.
+    pub(super) fn disturbance_domain(self) -> u64 {
+        self.episode_domain() + 1
+    }
+}
+
+/// Everything that defines an environment. Every field has a documented default
+/// ([`EnvConfig::new`]); overrides are merged by field name ([`EnvConfig::with_overrides`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    /// Task.
+    pub task: TaskKind,
+    /// Action mode.
+    pub action_mode: ActionMode,
+    /// Agent (control) rate (Hz), default 50.
+    pub control_hz: f64,
+    /// Physics and DOB rate (Hz), default 1000; a multiple of `control_hz`.
+    pub physics_hz: f64,
+    /// Episode length (s); default 10 (Reach), 30 (PickPlace), the schedule's 70 (Track).
+    pub episode_seconds: f64,
+    /// Plant.
+    pub plant: PlantConfig,
+    /// DOB gains of the inner loop (`dob`, `setpoint`).
+    pub gains: DobGains,
+    /// The controller that tracks the agent's set points in `setpoint` mode: `dob` (default)
+    /// or `fmrlc`. The `dob` and `motor` modes always use the DOB.
+    pub controller: ControllerKind,
+    /// FMRLC parameters (used when `controller` is `fmrlc`).
+    pub fmrlc: FmrlcGains,
+    /// The reference policy.
+    pub reference: ReferenceConfig,
+    /// Measurement noise; default off except for `Track-v1` (the paper's N(1e-3, 5e-3)).
+    pub noise: NoiseSettings,
+    /// Domain randomisation (default none).
+    pub randomization: Randomization,
+    /// Reward weights.
+    pub reward: RewardWeights,
+    /// Termination limits.
+    pub limits: Limits,
+    /// Action scaling.
+    pub actions: ActionScaling,
+    /// `Reach-v1` settings.
+    pub reach: ReachConfig,
+    /// `PickPlace-v1` settings.
+    pub pick_place: PickPlaceConfig,
+    /// `Track-v1` settings.
+    pub track: TrackConfig,
+    /// Training (`train`, default) or held-out evaluation (`eval`) episodes.
+    pub seed_stream: SeedStream,
+}
+
+impl EnvConfig {
+    /// Defaults for a task and action mode.
+    pub fn new(task: TaskKind, action_mode: ActionMode) -> Self {
+        let plant = PlantConfig::qms();
+        let noise = NoiseSettings {
+            enabled: task == TaskKind::Track,
+            mean: plant.noise.mean,
+            std: plant.noise.std,
+        };
+        let track = TrackConfig::default();
+        let episode_seconds = match task {
+            TaskKind::Reach => 10.0,
+            TaskKind::PickPlace => 30.0,
+            TaskKind::Track => track.scenario.duration,
+        };
+        Self {
+            task,
+            action_mode,
+            control_hz: 50.0,
+            physics_hz: 1000.0,
+            episode_seconds,
+            plant,
+            gains: DobGains::tuned(),
+            controller: ControllerKind::Dob,
+            fmrlc: FmrlcGains::qms(),
+            reference: ReferenceConfig::default(),
+            noise,
+            randomization: Randomization::default(),
+            reward: RewardWeights::default(),
+            limits: Limits::default(),
+            actions: ActionScaling::default(),
+            reach: ReachConfig::default(),
+            pick_place: PickPlaceConfig::default(),
+            track,
+            seed_stream: SeedStream::Train,
+        }
+    }
+
+    /// Defaults, then `overrides` (a JSON object whose keys are field names, nested objects
+    /// merged recursively). Unknown or ill-typed fields are errors naming the field.
+    pub fn with_overrides(
+        task: TaskKind,
+        action_mode: ActionMode,
+        overrides: &serde_json::Value,
+    ) -> Result<Self> {
+        let base = Self::new(task, action_mode);
+        let mut v = serde_json::to_value(&base).map_err(|e| Error::Parse(e.to_string()))?;
+        merge(&mut v, overrides, "")?;
+        let cfg: Self = serde_json::from_value(v).map_err(|e| Error::Parse(e.to_string()))?;
+        if cfg.task != task || cfg.action_mode != action_mode {
+            return Err(Error::config(
+                "task",
+                "task and action_mode are chosen by the environment id and mode, not overrides",
+            ));
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Seconds per agent step.
+    pub fn control_dt(&self) -> f64 {
+        1.0 / self.control_hz
+    }
+
+    /// Physics steps per agent step.
+    pub fn substeps(&self) -> u32 {
+        (self.physics_hz / self.control_hz).round() as u32
+    }
+
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |f: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::config(f, format!("must be finite and > 0, got {v}")))
+            }
+        };
+        pos("control_hz", self.control_hz)?;
+        pos("physics_hz", self.physics_hz)?;
+        let ratio = self.physics_hz / self.control_hz;
+        if (ratio - ratio.round()).abs() > 1e-9 || ratio < 1.0 {
+            return Err(Error::config(
+                "physics_hz",
+                format!(
+                    "must be a whole multiple of control_hz ({})",
+                    self.control_hz
+                ),
+            ));
+        }
+        if self.physics_hz < 20.0 {
+            return Err(Error::config("physics_hz", "must be at least 20 Hz"));
+        }
+        pos("episode_seconds", self.episode_seconds)?;
+        self.plant.validate()?;
+        self.gains.validate()?;
+        if self.controller == ControllerKind::Fmrlc {
+            if self.action_mode != ActionMode::Setpoint {
+                return Err(Error::config(
+                    "controller",
+                    format!(
+                        "`fmrlc` tracks set points, so it needs action_mode `setpoint` (got `{}`)",
+                        self.action_mode.name()
+                    ),
+                ));
+            }
+            self.fmrlc.validate()?;
+        }
+        self.reference.motor_gains.validate().map_err(|e| match e {
+            Error::InvalidConfig { field, reason } => {
+                Error::config(format!("reference.motor_{field}"), reason)
+            }
+            other => other,
+        })?;
+        for (k, (p, d)) in self
+            .reference
+            .dob_kp
+            .iter()
+            .zip(&self.reference.dob_kd)
+            .enumerate()
+        {
+            pos(&format!("reference.dob_kp[{k}]"), *p)?;
+            pos(&format!("reference.dob_kd[{k}]"), *d)?;
+        }
+        if !(self.noise.mean.is_finite() && self.noise.std.is_finite() && self.noise.std >= 0.0) {
+            return Err(Error::config(
+                "noise.std",
+                "mean and std must be finite, std >= 0",
+            ));
+        }
+        let r = &self.randomization;
+        let range = |f: &str, v: [f64; 2], lo: f64| {
+            if v[0].is_finite() && v[1].is_finite() && v[0] <= v[1] && v[0] >= lo {
+                Ok(())
+            } else {
+                Err(Error::config(
+                    f,
+                    format!("must be an ordered range with lower bound >= {lo}"),
+                ))
+            }
+        };
+        range("randomization.mass_scale", r.mass_scale, 0.1)?;
+        range("randomization.inertia_scale", r.inertia_scale, 0.1)?;
+        range(
+            "randomization.motor_time_constant",
+            r.motor_time_constant,
+            1e-4,
+        )?;
+        range("randomization.wind_force", r.wind_force, 0.0)?;
+        range("randomization.noise_scale", r.noise_scale, 0.0)?;
+        if !(0.0..=1.0).contains(&r.motor_lag_probability) {
+            return Err(Error::config(
+                "randomization.motor_lag_probability",
+                "must be in [0, 1]",
+            ));
+        }
+        if !(r.gust_std.is_finite() && r.gust_std >= 0.0) {
+            return Err(Error::config(
+                "randomization.gust_std",
+                "must be finite and >= 0",
+            ));
+        }
+        pos("randomization.gust_time_constant", r.gust_time_constant)?;
+        range("randomization.payload_kg", r.payload_kg, 0.0)?;
+        range("randomization.wind_speed", r.wind_speed, 0.0)?;
+        if r.wind_speed[1] > 50.0 {
+            return Err(Error::config(
+                "randomization.wind_speed",
+                "must be at most 50 m/s",
+            ));
+        }
+        if !(r.wind_gust_std.is_finite() && r.wind_gust_std >= 0.0) {
+            return Err(Error::config(
+                "randomization.wind_gust_std",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(r.drag_area.is_finite() && r.drag_area >= 0.0) {
+            return Err(Error::config(
+                "randomization.drag_area",
+                "must be finite and >= 0",
+            ));
+        }
+        range("randomization.input_delay_s", r.input_delay_s, 0.0)?;
+        if r.input_delay_s[1] > MAX_INPUT_DELAY_S {
+            return Err(Error::config(
+                "randomization.input_delay_s",
+                format!("must be at most {MAX_INPUT_DELAY_S} s"),
+            ));
+        }
+        if r.latency_steps[0] > r.latency_steps[1] || r.latency_steps[1] as usize > MAX_LATENCY {
+            return Err(Error::config(
+                "randomization.latency_steps",
+                format!("must be an ordered range within 0..={MAX_LATENCY}"),
+            ));
+        }
+        // The heaviest randomised plant must still be able to hover with the payload.
+        let mut heavy = self.plant.clone();
+        scale_plant(&mut heavy, r.mass_scale[1], r.inertia_scale[1]);
+        heavy.payload_mass = heavy
+            .payload_mass
+            .max(self.pick_place.payload_kg[1])
+            .max(self.track.scenario.payload_kg)
+            + r.payload_kg[1];
+        heavy.validate().map_err(|e| {
+            Error::config(
+                "randomization.mass_scale",
+                format!("heaviest plant invalid: {e}"),
+            )
+        })?;
+        let w = &self.reward;
+        for (name, v) in [
+            ("reward.pos", w.pos),
+            ("reward.ori", w.ori),
+            ("reward.effort", w.effort),
+            ("reward.smooth", w.smooth),
+            ("reward.alive", w.alive),
+            ("reward.success", w.success),
+            ("reward.crash", w.crash),
+            ("reward.grasp", w.grasp),
+        ] {
+            if !v.is_finite() {
+                return Err(Error::config(name, "must be finite"));
+            }
+        }
+        let l = &self.limits;
+        if l.arena_half.iter().any(|v| !(v.is_finite() && *v > 0.0))
+            || l.arena_center.iter().any(|v| !v.is_finite())
+        {
+            return Err(Error::config("limits.arena_half", "must be finite and > 0"));
+        }
+        if !(l.min_height.is_finite()) {
+            return Err(Error::config("limits.min_height", "must be finite"));
+        }
+        if !(l.max_tilt > 0.0 && l.max_tilt <= std::f64::consts::PI) {
+            return Err(Error::config("limits.max_tilt", "must be in (0, π]"));
+        }
+        for (k, v) in self.actions.acc_scale.iter().enumerate() {
+            pos(&format!("actions.acc_scale[{k}]"), *v)?;
+        }
+        if let Some(t) = self.actions.setpoint_move_time {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(Error::config("actions.setpoint_move_time", "must be >= 0"));
+            }
+        }
+        let model = Model::new(self.plant.clone())?;
+        let rc = &self.reach;
+        rc.goal.validate("reach.goal", &model)?;
+        pos("reach.pos_tol", rc.pos_tol)?;
+        pos("reach.ori_tol", rc.ori_tol)?;
+        if !(rc.hold_time.is_finite() && rc.hold_time >= 0.0) {
+            return Err(Error::config("reach.hold_time", "must be >= 0"));
+        }
+        pos("reach.reference_move_time", rc.reference_move_time)?;
+        let pc = &self.pick_place;
+        pc.object.validate("pick_place.object", &model)?;
+        pc.place.validate("pick_place.place", &model)?;
+        range("pick_place.payload_kg", pc.payload_kg, 0.0)?;
+        pos("pick_place.grasp_pos_tol", pc.grasp_pos_tol)?;
+        pos("pick_place.grasp_ori_tol", pc.grasp_ori_tol)?;
+        pos("pick_place.place_pos_tol", pc.place_pos_tol)?;
+        pos("pick_place.place_ori_tol", pc.place_ori_tol)?;
+        pos("pick_place.reference_move_time", pc.reference_move_time)?;
+        if !(pc.carry_delay.is_finite() && pc.carry_delay >= 0.0) {
+            return Err(Error::config("pick_place.carry_delay", "must be >= 0"));
+        }
+        if !(pc.reference_settle_time.is_finite() && pc.reference_settle_time >= 0.0) {
+            return Err(Error::config(
+                "pick_place.reference_settle_time",
+                "must be >= 0",
+            ));
+        }
+        self.track.scenario.validate().map_err(|e| match e {
+            Error::InvalidConfig { field, reason } => {
+                Error::config(format!("track.scenario.{field}"), reason)
+            }
+            other => other,
+        })?;
+        pos("track.pos_tol", self.track.pos_tol)?;
+        pos("track.ori_tol", self.track.ori_tol)?;
+        let dt = 1.0 / self.physics_hz;
+        let s = &self.track.scenario;
+        if self.task == TaskKind::Track {
+            for (name, t) in [("pick_time", s.pick_time), ("release_time", s.release_time)] {
+                if ((t / dt) - (t / dt).round()).abs() > 1e-6 {
+                    return Err(Error::config(
+                        format!("track.scenario.{name}"),
+                        "must fall on a physics step",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn merge(base: &mut serde_json::Value, over: &serde_json::Value, path: &str) -> Result<()> {
+    use serde_json::Value;
+    match (base, over) {
+        (Value::Object(b), Value::Object(o)) => {
+            for (k, v) in o {
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                match b.get_mut(k) {
+                    Some(slot) if slot.is_object() && v.is_object() => merge(slot, v, &p)?,
+                    Some(slot) => *slot = v.clone(),
+                    None => {
+                        let known: Vec<&String> = b.keys().collect();
+                        return Err(Error::config(
+                            p,
+                            format!("unknown option (known here: {known:?})"),
+                        ));
+                    }
+                }
+            }
+            Ok(())
+        }
+        (_, _) if path.is_empty() => Err(Error::config("config", "overrides must be an object")),
+        (b, o) => {
+            *b = o.clone();
+            Ok(())
+        }
+    }
+}
+
+pub(super) fn scale_plant(p: &mut PlantConfig, mass: f64, inertia: f64) {
+    p.body.mass *= mass;
+    p.servo.mass *= mass;
+    p.link1.mass *= mass;
+    p.link2.mass *= mass;
+    for row in p.body.inertia.iter_mut() {
+        for v in row.iter_mut() {
+            *v *= inertia;
+        }
+    }
+    p.link1.inertia_transverse *= inertia;
+    p.link1.inertia_axial *= inertia;
+    p.link2.inertia_transverse *= inertia;
+    p.link2.inertia_axial *= inertia;
+}
+
+/// Largest action latency (control steps).
+pub const MAX_LATENCY: usize = 8;
+/// Largest input delay (s).
+pub const MAX_INPUT_DELAY_S: f64 = 0.1;
+/// Largest action dimension (6 + gripper).
+pub const MAX_ACT: usize = 7;

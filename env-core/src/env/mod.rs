@@ -1,0 +1,1080 @@
+//! One QMS environment (SPEC §5): a task, an action mode, the simulator, the DOB inner loop
+//! and the analytic reference policy, stepped at the control rate (default 50 Hz) over
+//! physics steps at 1 kHz.
+//!
+//! # Actions (Box `[−1, 1]^n`, clipped; NaN/±inf are rejected by the caller)
+//! - `motor`: `[F1, F2, F3, F4, τ1, τ2]`, `F_i = F_min + (a_i + 1)/2·(F_max − F_min)`,
+//!   `τ_j = a_j·τ_limit`, held over the control period;
+//! - `dob`: desired ζ accelerations `q̈_des = a ⊙ acc_scale` (`[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]`); the
+//!   DOB inner loop (eqs. 18–21), eq. (17), the σ loop and the mixer run at physics rate;
+//! - `setpoint`: ζ set point `[X, Y, Z, ψ, θ1, θ2] = centre + a ⊙ half_range` (position over
+//!   the arena box, ψ over ±π, joints over their ranges), reached along a quintic from the
+//!   current reference (`setpoint_move_time`) by the full DOB controller at physics rate.
+//!
+//! `PickPlace-v1` adds a last component, the gripper: `> 0` closed, `≤ 0` open.
+//!
+//! # Observation (flat f32, names from [`EnvSpec::obs_names`])
+//! Measured (noisy) pose, DOB velocity estimates, FK of the measured pose, the goal relative
+//! to it, payload flag, time left and the previous action — see [`OBS_BASE_NAMES`].
+//!
+//! # Reward
+//! `pos + ori + effort + smooth + alive + success + crash + grasp` ([`REWARD_TERMS`]), each
+//! reported in the step info; their sum in that order is the reward, exactly.
+//!
+//! # Termination and truncation
+//! Terminated: success (if configured), crash (body below `min_height`), tilt above
+//! `max_tilt`, out of the arena, a diverging simulation, or a dropped object. Truncated: the
+//! time limit. The reason is reported.
+//!
+//! # Layout
+//! `config` (what defines an env), `spec` (the spaces), `action` (decoding, the input delay
+//! line), `measurement` (the control period's measurement), `reward` (the terms), `termination`,
+//! `stats` (episode statistics), `reference` (the analytic reference policy); this file holds
+//! the env itself and its step.
+
+// Index loops mirror the per-component formulas of the action and observation layouts.
+#![allow(clippy::needless_range_loop)]
+
+mod action;
+mod config;
+mod measurement;
+mod reference;
+mod reward;
+mod spec;
+mod stats;
+mod termination;
+
+pub use config::{
+    ActionMode, ActionScaling, EnvConfig, Limits, MAX_ACT, MAX_INPUT_DELAY_S, MAX_LATENCY,
+    NoiseSettings, Randomization, ReferenceConfig, RewardWeights, SeedStream,
+};
+pub use reference::ReferenceCost;
+pub use reward::{N_REWARD_TERMS, REWARD_TERMS};
+pub use spec::{EnvSpec, OBS_BASE, OBS_BASE_NAMES};
+pub use stats::EpisodeStats;
+pub use termination::Termination;
+
+use config::scale_plant;
+use measurement::{PeriodFit, unit_or_zero};
+use spec::observation_bounds;
+use stats::Accum;
+
+use std::sync::Arc;
+
+use nalgebra::{Rotation3, Vector3};
+
+use crate::control::{Controller, ControllerKind, ZetaTrajectory};
+use crate::dynamics::{Inputs, State, Wrench};
+use crate::error::{Error, Result};
+use crate::kinematics::{IkOptions, Pose, fk, ik, rotation_angle};
+use crate::model::Model;
+use crate::rng::Rng;
+use crate::sim::{Sim, SimConfig};
+use crate::task::TaskKind;
+
+/// What one agent step produced besides observation and reward.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    /// Reward terms in [`REWARD_TERMS`] order.
+    pub reward_terms: [f64; N_REWARD_TERMS],
+    /// The reward (sum of the terms in order).
+    pub reward: f64,
+    /// Terminated, and why.
+    pub termination: Option<Termination>,
+    /// Truncated (time limit).
+    pub truncated: bool,
+    /// Whether the task has succeeded in this episode.
+    pub success: bool,
+    /// True end-effector position error to the current goal (m).
+    pub pos_err: f64,
+    /// True orientation error (rad).
+    pub ori_err: f64,
+    /// Set when the episode ended at this step.
+    pub episode: Option<EpisodeStats>,
+}
+
+impl StepInfo {
+    /// Terminated or truncated.
+    pub fn done(&self) -> bool {
+        self.termination.is_some() || self.truncated
+    }
+}
+
+/// Configuration shared (read-only) by every env of a batch.
+#[derive(Debug)]
+pub struct EnvShared {
+    /// The configuration.
+    pub config: EnvConfig,
+    /// The nominal plant.
+    pub model: Arc<Model>,
+    /// Spaces.
+    pub spec: EnvSpec,
+    substeps: u32,
+    dt: f64,
+    track_zeta: Vec<[f64; 6]>,
+    track_seg_steps: Vec<u64>,
+    track_pick_step: u64,
+    track_release_step: u64,
+    setpoint_move_time: f64,
+}
+
+impl EnvShared {
+    /// Validates `config` and prepares what every env needs.
+    pub fn new(config: EnvConfig) -> Result<Arc<Self>> {
+        config.validate()?;
+        let model = Arc::new(Model::new(config.plant.clone())?);
+        let act_dim = 6 + usize::from(config.task.has_gripper());
+        let action_names: Vec<String> = match config.action_mode {
+            ActionMode::Motor => ["F1", "F2", "F3", "F4", "tau1", "tau2"],
+            ActionMode::Dob => ["ddX", "ddY", "ddZ", "ddpsi", "ddtheta1", "ddtheta2"],
+            ActionMode::Setpoint => ["X", "Y", "Z", "psi", "theta1", "theta2"],
+        }
+        .iter()
+        .map(|s| s.to_string())
+        .chain(config.task.has_gripper().then(|| "gripper".to_string()))
+        .collect();
+        let mut obs_names: Vec<String> = OBS_BASE_NAMES.iter().map(|s| s.to_string()).collect();
+        obs_names.extend(action_names.iter().map(|a| format!("prev_{a}")));
+        let (obs_low, obs_high) = observation_bounds(&config, act_dim);
+        let dt = 1.0 / config.physics_hz;
+        let substeps = config.substeps();
+        let max_steps = (config.episode_seconds * config.control_hz)
+            .round()
+            .max(1.0) as u64;
+        let s = &config.track.scenario;
+        let step_at = |t: f64| (t / dt).round() as u64;
+        let mut track_zeta = Vec::new();
+        if config.task == TaskKind::Track {
+            for (i, seg) in s.segments.iter().enumerate() {
+                let (z, _) =
+                    ik(&model, &seg.target.to_pose(), IkOptions::default()).map_err(|e| {
+                        Error::config(
+                            format!("track.scenario.segments[{i}].target"),
+                            e.to_string(),
+                        )
+                    })?;
+                track_zeta.push(z);
+            }
+        }
+        let setpoint_move_time = config
+            .actions
+            .setpoint_move_time
+            .unwrap_or(match config.task {
+                TaskKind::Reach => config.reach.reference_move_time,
+                TaskKind::PickPlace => config.pick_place.reference_move_time,
+                TaskKind::Track => s.segments.first().map_or(5.0, |g| g.move_time),
+            });
+        Ok(Arc::new(Self {
+            spec: EnvSpec {
+                task: config.task,
+                action_mode: config.action_mode,
+                obs_dim: obs_names.len(),
+                act_dim,
+                obs_names,
+                obs_low,
+                obs_high,
+                action_names,
+                control_dt: config.control_dt(),
+                max_steps,
+                reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
+            },
+            track_seg_steps: s.segments.iter().map(|g| step_at(g.start)).collect(),
+            track_pick_step: step_at(s.pick_time),
+            track_release_step: step_at(s.release_time),
+            track_zeta,
+            model,
+            substeps,
+            dt,
+            setpoint_move_time,
+            config,
+        }))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum TaskState {
+    Reach {
+        goal: Pose,
+        goal_zeta: [f64; 6],
+        in_tol_since: Option<f64>,
+    },
+    PickPlace {
+        object: Pose,
+        object_zeta: [f64; 6],
+        place: Pose,
+        place_zeta: [f64; 6],
+        mass: f64,
+        held: bool,
+        /// The goal has moved on to the place pose (`carry_delay` after the grasp).
+        carrying: bool,
+        grasped_at: f64,
+        placed: bool,
+        ref_closed: bool,
+        ref_in_tol_since: Option<f64>,
+    },
+    Track {
+        segment: usize,
+    },
+}
+
+/// One environment.
+#[derive(Debug, Clone)]
+pub struct Env {
+    shared: Arc<EnvShared>,
+    index: u64,
+    model: Arc<Model>,
+    sim: Sim,
+    ctrl: Controller,
+    planner: ZetaTrajectory,
+    inner: ZetaTrajectory,
+    setpoint: [f64; 6],
+    noise_rng: Rng,
+    task_rng: Rng,
+    /// Payload, wind and delay draws (a domain of their own: they never shift the episodes).
+    dist_rng: Rng,
+    noise_std: f64,
+    /// The latest physics-rate measurement (what the 1 kHz loops see).
+    q_meas: [f64; 8],
+    /// The measurement over the last control period (the least-squares line through its
+    /// physics-rate samples, read at the last one: [`PeriodFit`]), what the observation and
+    /// the control-rate reference policies see.
+    q_obs: [f64; 8],
+    /// Velocity estimates over the last control period (mean of the 1 kHz filter's; in
+    /// `motor` mode the control-rate reference controller's).
+    v_obs: [f64; 8],
+    /// The task's object held (kg) and the unknown extra payload (kg).
+    task_payload: f64,
+    extra_payload: f64,
+    /// Mean wind and gust (m/s, world frame).
+    wind_mean: Vector3<f64>,
+    wind_gust: Vector3<f64>,
+    /// Input delay line (oldest at `delay_head`); empty without a delay.
+    delay: Vec<Inputs>,
+    delay_head: usize,
+    phys_step: u64,
+    steps: u64,
+    prev_action: [f64; MAX_ACT],
+    latency: usize,
+    queue: [[f64; MAX_ACT]; MAX_LATENCY + 1],
+    wind: Vector3<f64>,
+    gust: Vector3<f64>,
+    task: TaskState,
+    success: bool,
+    acc: Accum,
+    ref_action: [f64; MAX_ACT],
+}
+
+impl Env {
+    /// A new env `index` of a batch, reset with `seed`.
+    pub fn new(shared: Arc<EnvShared>, index: u64, seed: u64) -> Result<Self> {
+        let model = shared.model.clone();
+        let x0 = State::at_rest(
+            Vector3::new(0.0, 0.0, 1.0),
+            0.0,
+            [std::f64::consts::FRAC_PI_2, 0.0],
+        );
+        let sim = Sim::new(
+            model.clone(),
+            SimConfig {
+                dt: shared.dt,
+                ..SimConfig::default()
+            },
+            x0,
+        )?;
+        let q0 = x0.q_paper();
+        let ctrl = Controller::new(
+            ControllerKind::Dob,
+            &shared.config.gains,
+            &shared.config.fmrlc,
+            &model,
+            &q0,
+            0.0,
+        )?;
+        let hold = ZetaTrajectory::hold([q0[0], q0[1], q0[2], q0[5], q0[6], q0[7]]);
+        let stream = shared.config.seed_stream;
+        let mut env = Self {
+            model,
+            sim,
+            ctrl,
+            planner: hold,
+            inner: hold,
+            setpoint: hold.end(),
+            noise_rng: Rng::derive(seed, 2 * index, stream.episode_domain()),
+            task_rng: Rng::derive(seed, 2 * index + 1, stream.episode_domain()),
+            dist_rng: Rng::derive(seed, 2 * index, stream.disturbance_domain()),
+            noise_std: 0.0,
+            q_meas: q0,
+            q_obs: q0,
+            v_obs: [0.0; 8],
+            task_payload: 0.0,
+            extra_payload: 0.0,
+            wind_mean: Vector3::zeros(),
+            wind_gust: Vector3::zeros(),
+            delay: Vec::new(),
+            delay_head: 0,
+            phys_step: 0,
+            steps: 0,
+            prev_action: [0.0; MAX_ACT],
+            latency: 0,
+            queue: [[0.0; MAX_ACT]; MAX_LATENCY + 1],
+            wind: Vector3::zeros(),
+            gust: Vector3::zeros(),
+            task: TaskState::Track { segment: 0 },
+            success: false,
+            acc: Accum::default(),
+            ref_action: [0.0; MAX_ACT],
+            shared,
+            index,
+        };
+        env.reset(None)?;
+        Ok(env)
+    }
+
+    /// The shared configuration.
+    pub fn shared(&self) -> &Arc<EnvShared> {
+        &self.shared
+    }
+    /// The spec.
+    pub fn spec(&self) -> &EnvSpec {
+        &self.shared.spec
+    }
+    /// The simulator.
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+    /// Simulated time since reset (s).
+    pub fn time(&self) -> f64 {
+        self.phys_step as f64 * self.shared.dt
+    }
+    /// Agent steps since reset.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    /// The current goal pose of the end-effector.
+    pub fn goal(&self) -> Pose {
+        match &self.task {
+            TaskState::Reach { goal, .. } => *goal,
+            TaskState::PickPlace {
+                object,
+                place,
+                carrying,
+                placed,
+                ..
+            } => {
+                if *carrying || *placed {
+                    *place
+                } else {
+                    *object
+                }
+            }
+            TaskState::Track { segment } => self.shared.config.track.scenario.segments[*segment]
+                .target
+                .to_pose(),
+        }
+    }
+    /// The current goal in ζ space `[X, Y, Z, ψ, θ1, θ2]` (the IK of [`Env::goal`]).
+    pub fn goal_zeta(&self) -> [f64; 6] {
+        match &self.task {
+            TaskState::Reach { goal_zeta, .. } => *goal_zeta,
+            TaskState::PickPlace {
+                object_zeta,
+                place_zeta,
+                carrying,
+                placed,
+                ..
+            } => {
+                if *carrying || *placed {
+                    *place_zeta
+                } else {
+                    *object_zeta
+                }
+            }
+            TaskState::Track { segment } => self.shared.track_zeta[*segment],
+        }
+    }
+    /// The object's pose if one exists and is not held (`PickPlace-v1`), and the place pose.
+    pub fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
+        match &self.task {
+            TaskState::PickPlace {
+                object,
+                place,
+                held,
+                ..
+            } => Some(((!held).then_some(*object), *place)),
+            _ => None,
+        }
+    }
+    /// Whether the task's object is held (an unknown extra payload does not count).
+    pub fn payload_held(&self) -> bool {
+        self.task_payload > 0.0
+    }
+
+    /// Holds `kg` of the task's object (0 releases it); the extra payload stays.
+    fn set_task_payload(&mut self, kg: f64) {
+        self.task_payload = kg;
+        // Both are validated non-negative and finite, so this cannot fail.
+        let _ = self.sim.set_payload(kg + self.extra_payload);
+    }
+
+    /// Resets the episode; with `seed`, first re-derives this env's generators from
+    /// `(seed, index)`.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<()> {
+        if let Some(s) = seed {
+            let stream = self.shared.config.seed_stream;
+            self.noise_rng = Rng::derive(s, 2 * self.index, stream.episode_domain());
+            self.task_rng = Rng::derive(s, 2 * self.index + 1, stream.episode_domain());
+            self.dist_rng = Rng::derive(s, 2 * self.index, stream.disturbance_domain());
+        }
+        let sh = self.shared.clone();
+        let cfg = &sh.config;
+        let r = &cfg.randomization;
+        let rng = &mut self.task_rng;
+        let draw = |rng: &mut Rng, v: [f64; 2]| {
+            if v[0] < v[1] {
+                rng.uniform_in(v[0], v[1])
+            } else {
+                v[0]
+            }
+        };
+        // Domain randomisation.
+        let ms = draw(rng, r.mass_scale);
+        let is = draw(rng, r.inertia_scale);
+        // A certain lag draws nothing, so that switching it on keeps the episodes.
+        let lag = r.motor_lag_probability >= 1.0
+            || (r.motor_lag_probability > 0.0 && rng.uniform() < r.motor_lag_probability);
+        let tm = draw(rng, r.motor_time_constant);
+        self.model = if ms != 1.0 || is != 1.0 || lag {
+            let mut p = cfg.plant.clone();
+            scale_plant(&mut p, ms, is);
+            p.rotors.motor_lag = lag;
+            p.rotors.motor_time_constant = tm;
+            Arc::new(Model::new(p)?)
+        } else {
+            sh.model.clone()
+        };
+        let wind = draw(rng, r.wind_force);
+        self.wind = if wind > 0.0 {
+            let a = rng.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
+            Vector3::new(wind * a.cos(), wind * a.sin(), 0.0)
+        } else {
+            Vector3::zeros()
+        };
+        self.gust = Vector3::zeros();
+        self.noise_std = if cfg.noise.enabled {
+            cfg.noise.std * draw(rng, r.noise_scale)
+        } else {
+            0.0
+        };
+        self.latency = if r.latency_steps[0] < r.latency_steps[1] {
+            let span = u64::from(r.latency_steps[1] - r.latency_steps[0] + 1);
+            r.latency_steps[0] as usize + (rng.next_u64() % span) as usize
+        } else {
+            r.latency_steps[0] as usize
+        };
+
+        // Task: initial state and goals.
+        let center = cfg.limits.arena_center;
+        let (x0, task) = match cfg.task {
+            TaskKind::Reach | TaskKind::PickPlace => {
+                let p = [
+                    center[0] + rng.uniform_in(-0.5, 0.5),
+                    center[1] + rng.uniform_in(-0.5, 0.5),
+                    center[2] + rng.uniform_in(-0.3, 0.3),
+                ];
+                let psi = rng.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
+                let t1 = std::f64::consts::FRAC_PI_2 + rng.uniform_in(-0.5, 0.5);
+                let t2 = rng.uniform_in(-0.5, 0.5);
+                let x0 = State::at_rest(Vector3::from(p), psi, [t1, t2]);
+                let task = if cfg.task == TaskKind::Reach {
+                    let (goal, goal_zeta) = cfg.reach.goal.sample(&self.model, p, rng);
+                    TaskState::Reach {
+                        goal,
+                        goal_zeta,
+                        in_tol_since: None,
+                    }
+                } else {
+                    let pc = &cfg.pick_place;
+                    let (object, object_zeta) = pc.object.sample(&self.model, p, rng);
+                    let (place, place_zeta) = pc.place.sample(
+                        &self.model,
+                        [object_zeta[0], object_zeta[1], object_zeta[2]],
+                        rng,
+                    );
+                    let mass = draw(rng, pc.payload_kg);
+                    TaskState::PickPlace {
+                        object,
+                        object_zeta,
+                        place,
+                        place_zeta,
+                        mass,
+                        held: false,
+                        carrying: false,
+                        grasped_at: 0.0,
+                        placed: false,
+                        ref_closed: false,
+                        ref_in_tol_since: None,
+                    }
+                };
+                (x0, task)
+            }
+            TaskKind::Track => {
+                let s = &cfg.track.scenario;
+                (
+                    State::at_rest(
+                        Vector3::from(s.initial_position),
+                        s.initial_yaw,
+                        s.initial_joints,
+                    ),
+                    TaskState::Track { segment: 0 },
+                )
+            }
+        };
+        self.sim = Sim::new(
+            self.model.clone(),
+            SimConfig {
+                dt: sh.dt,
+                ..SimConfig::default()
+            },
+            x0,
+        )?;
+        // Disturbances, from their own generator (always the same draws).
+        let d = &mut self.dist_rng;
+        let lerp = |v: [f64; 2], u: f64| v[0] + (v[1] - v[0]) * u;
+        self.extra_payload = lerp(r.payload_kg, d.uniform());
+        let speed = lerp(r.wind_speed, d.uniform());
+        let heading = d.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
+        self.wind_mean = Vector3::new(speed * heading.cos(), speed * heading.sin(), 0.0);
+        self.wind_gust = Vector3::zeros();
+        let delay = (lerp(r.input_delay_s, d.uniform()) * cfg.physics_hz).round() as usize;
+        let hover = Inputs {
+            rotor: [sh.model.total_mass(0.0) * sh.model.config.gravity / 4.0; 4],
+            joint: [0.0; 2],
+        };
+        self.delay.clear();
+        self.delay.resize(delay, hover);
+        self.delay_head = 0;
+        self.set_task_payload(0.0);
+        self.phys_step = 0;
+        self.steps = 0;
+        self.success = false;
+        self.prev_action = [0.0; MAX_ACT];
+        self.queue = [[0.0; MAX_ACT]; MAX_LATENCY + 1];
+        self.task = task;
+        let z0 = x0.q_paper();
+        let zeta0 = [z0[0], z0[1], z0[2], z0[5], z0[6], z0[7]];
+        self.planner = match &self.task {
+            TaskState::Reach { goal_zeta, .. } => {
+                ZetaTrajectory::new(zeta0, *goal_zeta, 0.0, cfg.reach.reference_move_time)
+            }
+            TaskState::PickPlace { object_zeta, .. } => {
+                ZetaTrajectory::new(zeta0, *object_zeta, 0.0, cfg.pick_place.reference_move_time)
+            }
+            TaskState::Track { .. } => ZetaTrajectory::hold(zeta0),
+        };
+        self.inner = ZetaTrajectory::hold(zeta0);
+        self.setpoint = [f64::NAN; 6];
+        let mut seg_final = std::mem::take(&mut self.acc.seg_final);
+        seg_final.clear();
+        seg_final.resize(
+            if cfg.task == TaskKind::Track {
+                sh.track_zeta.len()
+            } else {
+                0
+            },
+            (0.0, 0.0, 0),
+        );
+        let goal = self.goal();
+        let ee = self.ee_true();
+        self.acc = Accum {
+            seg_final,
+            goal_pos: goal.pos.into(),
+            approach: unit_or_zero(goal.pos - ee.pos).into(),
+            ..Accum::default()
+        };
+        self.apply_schedule();
+        self.q_meas = self.measure();
+        self.q_obs = self.q_meas;
+        let gains = if cfg.action_mode == ActionMode::Motor {
+            cfg.reference.motor_gains.clone()
+        } else {
+            cfg.gains.clone()
+        };
+        let kind = if cfg.action_mode == ActionMode::Setpoint {
+            cfg.controller
+        } else {
+            ControllerKind::Dob
+        };
+        // The controllers are designed on the nominal plant and know only the task's payload
+        // (none at reset), never the randomised plant or an unknown payload.
+        self.ctrl = Controller::new(
+            kind,
+            &gains,
+            &cfg.fmrlc,
+            &sh.model,
+            &self.q_meas,
+            self.task_payload,
+        )?;
+        self.v_obs = self.ctrl.velocity_estimates();
+        self.update_reference();
+        Ok(())
+    }
+
+    fn measure(&mut self) -> [f64; 8] {
+        let mut q = self.sim.state().q_paper();
+        if self.noise_std > 0.0 || self.shared.config.noise.enabled {
+            let mean = self.shared.config.noise.mean;
+            for v in q.iter_mut() {
+                *v += mean + self.noise_std * self.noise_rng.normal();
+            }
+        }
+        q
+    }
+
+    /// Track schedule at the current physics step: segment changes and payload events.
+    fn apply_schedule(&mut self) {
+        let sh = &self.shared;
+        if sh.config.task != TaskKind::Track {
+            return;
+        }
+        let k = self.phys_step;
+        if let Some(i) = sh.track_seg_steps.iter().position(|&s| s == k) {
+            self.task = TaskState::Track { segment: i };
+            let t = k as f64 * sh.dt;
+            self.planner = ZetaTrajectory::new(
+                self.planner.end(),
+                sh.track_zeta[i],
+                t,
+                sh.config.track.scenario.segments[i].move_time,
+            );
+        }
+        let payload = if k == sh.track_pick_step {
+            Some(sh.config.track.scenario.payload_kg)
+        } else {
+            (k == sh.track_release_step).then_some(0.0)
+        };
+        if let Some(kg) = payload {
+            self.set_task_payload(kg);
+        }
+    }
+
+    fn ee_true(&self) -> Pose {
+        self.sim.ee_pose()
+    }
+
+    /// Advances one agent step with `action` (length `act_dim`, finite; clipped to [−1, 1])
+    /// and writes the observation. Must not be called on a finished episode.
+    pub fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepInfo {
+        let sh = self.shared.clone();
+        let cfg = &sh.config;
+        let na = sh.spec.act_dim;
+        let mut a = [0.0f64; MAX_ACT];
+        for (dst, src) in a.iter_mut().zip(action.iter().take(na)) {
+            *dst = if src.is_finite() {
+                f64::from(*src).clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
+        }
+        // Action latency: the action applied now is the one given `latency` steps ago.
+        let applied = if self.latency > 0 {
+            self.queue.copy_within(1..=self.latency, 0);
+            self.queue[self.latency] = a;
+            self.queue[0]
+        } else {
+            a
+        };
+        let dt = sh.dt;
+        // The controllers run on the nominal plant (see `reset`).
+        let model = sh.model.clone();
+        let motor = self.decode_motor(&applied);
+        let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
+        if cfg.action_mode == ActionMode::Setpoint {
+            let sp = self.decode_setpoint(&applied);
+            if sp != self.setpoint {
+                let t = self.time();
+                self.inner =
+                    ZetaTrajectory::from_state(&self.inner.eval(t), sp, t, sh.setpoint_move_time);
+                self.setpoint = sp;
+            }
+        }
+        let gripper_closed = cfg.task.has_gripper() && applied[6] > 0.0;
+
+        let r = &cfg.randomization;
+        let wind_on = r.wind_speed[1] > 0.0 || r.wind_gust_std > 0.0;
+        let mut diverged = false;
+        // The period's measurements (ψ unwrapped from the first) and velocity estimates.
+        let mut samples = PeriodFit::new(self.q_meas[5]);
+        let mut v_sum = [0.0f64; 8];
+        let mut v_count = 0u32;
+        for _ in 0..sh.substeps {
+            let t = self.time();
+            let u = match cfg.action_mode {
+                ActionMode::Motor => motor,
+                ActionMode::Dob => {
+                    self.ctrl
+                        .step_acceleration(&model, &self.q_meas, &qdd, dt)
+                        .inputs
+                }
+                ActionMode::Setpoint => {
+                    self.ctrl
+                        .step(&model, &self.q_meas, &self.inner.eval(t), dt)
+                        .inputs
+                }
+            };
+            if cfg.action_mode != ActionMode::Motor {
+                for (s, v) in v_sum.iter_mut().zip(self.ctrl.velocity_estimates()) {
+                    *s += v;
+                }
+                v_count += 1;
+            }
+            let u = self.delayed(u);
+            let applied_u = self.sim.applied_inputs(&u).to_array();
+            self.accumulate_inputs(&applied_u);
+            if cfg.task == TaskKind::Track {
+                self.accumulate_track(t);
+            }
+            let mut force = self.wind + self.gust;
+            if wind_on {
+                let air = self.wind_mean + self.wind_gust - self.sim.state().vel_world();
+                force += r.drag_area * air.norm() * air;
+            }
+            let ext = Wrench {
+                force_world: force,
+                torque_world: Vector3::zeros(),
+            };
+            if self.sim.step(&u, &ext).is_err() {
+                diverged = true;
+                break;
+            }
+            self.phys_step += 1;
+            self.apply_schedule();
+            self.q_meas = self.measure();
+            samples.add(&self.q_meas);
+        }
+        if let Some(q) = samples.last() {
+            self.q_obs = q;
+        }
+        if v_count > 0 {
+            self.v_obs = v_sum.map(|v| v / f64::from(v_count));
+        }
+        self.steps += 1;
+        // Gusts (Ornstein–Uhlenbeck at the control rate): force (N) and wind speed (m/s).
+        let dtc = sh.spec.control_dt;
+        let decay = (-dtc / r.gust_time_constant).exp();
+        if r.gust_std > 0.0 {
+            let k = r.gust_std * (1.0 - decay * decay).sqrt();
+            self.gust.x = self.gust.x * decay + k * self.task_rng.normal();
+            self.gust.y = self.gust.y * decay + k * self.task_rng.normal();
+        }
+        if r.wind_gust_std > 0.0 {
+            let k = r.wind_gust_std * (1.0 - decay * decay).sqrt();
+            self.wind_gust.x = self.wind_gust.x * decay + k * self.dist_rng.normal();
+            self.wind_gust.y = self.wind_gust.y * decay + k * self.dist_rng.normal();
+        }
+
+        // Task logic at the step boundary, on the true state.
+        let mut terms = [0.0f64; N_REWARD_TERMS];
+        let mut termination = None;
+        let ee = self.ee_true();
+        let t = self.time();
+        match &mut self.task {
+            TaskState::Reach {
+                goal, in_tol_since, ..
+            } => {
+                let rc = &cfg.reach;
+                let (pe, oe) = (
+                    (ee.pos - goal.pos).norm(),
+                    rotation_angle(&ee.rot, &goal.rot),
+                );
+                if pe < rc.pos_tol && oe < rc.ori_tol {
+                    let since = *in_tol_since.get_or_insert(t - sh.spec.control_dt);
+                    if !self.success && t - since >= rc.hold_time - 1e-9 {
+                        self.success = true;
+                        terms[5] = cfg.reward.success;
+                        if rc.terminate_on_success {
+                            termination = Some(Termination::Success);
+                        }
+                    }
+                } else {
+                    *in_tol_since = None;
+                }
+            }
+            TaskState::PickPlace {
+                object,
+                place,
+                place_zeta,
+                mass,
+                held,
+                carrying,
+                grasped_at,
+                placed,
+                ..
+            } => {
+                let pc = &cfg.pick_place;
+                let mut payload = None;
+                if !*held && !*placed && gripper_closed {
+                    let (pe, oe) = (
+                        (ee.pos - object.pos).norm(),
+                        rotation_angle(&ee.rot, &object.rot),
+                    );
+                    if pe < pc.grasp_pos_tol && oe < pc.grasp_ori_tol {
+                        *held = true;
+                        *grasped_at = t;
+                        payload = Some(*mass);
+                        terms[7] = cfg.reward.grasp;
+                    }
+                } else if *held && !gripper_closed {
+                    let (pe, oe) = (
+                        (ee.pos - place.pos).norm(),
+                        rotation_angle(&ee.rot, &place.rot),
+                    );
+                    *held = false;
+                    payload = Some(0.0);
+                    if pe < pc.place_pos_tol && oe < pc.place_ori_tol {
+                        *placed = true;
+                        self.success = true;
+                        terms[5] = cfg.reward.success;
+                        if pc.terminate_on_success {
+                            termination = Some(Termination::Success);
+                        }
+                    } else {
+                        *carrying = false;
+                        termination = Some(Termination::Dropped);
+                    }
+                }
+                // The goal moves on to the place pose `carry_delay` after the grasp.
+                if *held && !*carrying && t - *grasped_at >= pc.carry_delay - 1e-9 {
+                    *carrying = true;
+                    self.planner = ZetaTrajectory::from_state(
+                        &self.planner.eval(t),
+                        *place_zeta,
+                        t,
+                        pc.reference_move_time,
+                    );
+                }
+                if let Some(kg) = payload {
+                    self.set_task_payload(kg);
+                }
+            }
+            TaskState::Track { .. } => {}
+        }
+        let goal = self.goal();
+        let pos_err = (ee.pos - goal.pos).norm();
+        let ori_err = rotation_angle(&ee.rot, &goal.rot);
+        let tol = match cfg.task {
+            TaskKind::Reach => (cfg.reach.pos_tol, cfg.reach.ori_tol),
+            TaskKind::PickPlace => (cfg.pick_place.place_pos_tol, cfg.pick_place.place_ori_tol),
+            TaskKind::Track => (cfg.track.pos_tol, cfg.track.ori_tol),
+        };
+        if pos_err >= tol.0 || ori_err >= tol.1 {
+            self.acc.last_violation = Some(t);
+        }
+        let goal_pos: [f64; 3] = goal.pos.into();
+        if goal_pos != self.acc.goal_pos {
+            self.acc.goal_pos = goal_pos;
+            self.acc.approach = unit_or_zero(goal.pos - ee.pos).into();
+        }
+        let beyond = (ee.pos - goal.pos).dot(&Vector3::from(self.acc.approach));
+        self.acc.overshoot = self.acc.overshoot.max(beyond);
+
+        // Safety terminations (they override success only if it did not already happen).
+        if termination.is_none() {
+            let x = self.sim.state();
+            let l = &cfg.limits;
+            let p = x.pos_world();
+            let tilt = x.rot_world_body()[(2, 2)].clamp(-1.0, 1.0).acos();
+            termination = if diverged || !x.is_finite() {
+                Some(Termination::Diverged)
+            } else if p.z < l.min_height {
+                Some(Termination::Crash)
+            } else if tilt > l.max_tilt {
+                Some(Termination::Tilt)
+            } else if (0..3).any(|k| (p[k] - l.arena_center[k]).abs() > l.arena_half[k]) {
+                Some(Termination::OutOfBounds)
+            } else {
+                None
+            };
+            if termination.is_some() {
+                terms[6] = -cfg.reward.crash;
+            }
+        }
+        if termination == Some(Termination::Dropped) {
+            terms[6] = -cfg.reward.crash;
+        }
+        let truncated = termination.is_none() && self.steps >= sh.spec.max_steps;
+        if cfg.task == TaskKind::Track && truncated {
+            self.success = self.track_success();
+        }
+
+        // Reward.
+        let w = &cfg.reward;
+        if terms[6] != 0.0 {
+            // A failure costs at least what the rest of the episode would have cost at the
+            // error it ended with, so that ending an episode early never pays.
+            let remaining = sh.spec.max_steps.saturating_sub(self.steps) as f64;
+            terms[6] -= remaining * (w.pos * pos_err + w.ori * ori_err);
+        }
+        let inv = 1.0 / na as f64;
+        let (mut eff, mut smooth) = (0.0, 0.0);
+        for k in 0..na {
+            eff += a[k] * a[k];
+            smooth += (a[k] - self.prev_action[k]) * (a[k] - self.prev_action[k]);
+        }
+        terms[0] = -w.pos * pos_err;
+        terms[1] = -w.ori * ori_err;
+        terms[2] = -w.effort * eff * inv;
+        terms[3] = -w.smooth * smooth * inv;
+        terms[4] = w.alive;
+        let reward = terms.iter().fold(0.0, |s, v| s + v);
+        self.acc.ret += reward;
+        self.prev_action = a;
+
+        self.update_reference_gripper();
+        self.update_reference();
+        let done = termination.is_some() || truncated;
+        let episode = done.then(|| self.episode_stats(pos_err, ori_err));
+        self.observe(obs);
+        StepInfo {
+            reward_terms: terms,
+            reward,
+            termination,
+            truncated,
+            success: self.success,
+            pos_err,
+            ori_err,
+            episode,
+        }
+    }
+
+    fn accumulate_inputs(&mut self, u: &[f64; 6]) {
+        // Hover inputs of the true plant with what it holds: a quarter of the weight per
+        // rotor, no joint torque (the arm hanging is the rest configuration).
+        let hover = self.model.total_mass(self.sim.payload()) * self.model.config.gravity / 4.0;
+        let a = &mut self.acc;
+        a.effort_sq += u.iter().map(|v| v * v).sum::<f64>() / 6.0;
+        a.effort_hover_sq += u
+            .iter()
+            .enumerate()
+            .map(|(k, v)| if k < 4 { (v - hover).powi(2) } else { v * v })
+            .sum::<f64>()
+            / 6.0;
+        if let Some(l) = a.last_u {
+            a.tv += u
+                .iter()
+                .zip(l.iter())
+                .map(|(x, y)| (x - y).abs())
+                .sum::<f64>();
+        }
+        a.last_u = Some(*u);
+        a.n_phys += 1;
+    }
+
+    fn accumulate_track(&mut self, t: f64) {
+        let sh = &self.shared;
+        let TaskState::Track { segment } = self.task else {
+            return;
+        };
+        let segs = &sh.config.track.scenario.segments;
+        let end = segs
+            .get(segment + 1)
+            .map_or(sh.config.episode_seconds, |s| s.start);
+        if t >= end - 1.0 - 1e-9 {
+            let ee = self.ee_true();
+            let goal = segs[segment].target.to_pose();
+            let e = &mut self.acc.seg_final[segment];
+            e.0 += (ee.pos - goal.pos).norm();
+            e.1 += rotation_angle(&ee.rot, &goal.rot);
+            e.2 += 1;
+        }
+    }
+
+    /// Track: mean error over every segment's last second within the tolerances.
+    fn track_success(&self) -> bool {
+        let c = &self.shared.config.track;
+        self.acc.seg_final.iter().all(|(p, o, n)| {
+            *n > 0 && p / f64::from(*n) < c.pos_tol && o / f64::from(*n) < c.ori_tol
+        })
+    }
+
+    /// Per-segment mean final errors of `Track-v1` so far (m, rad).
+    pub fn track_final_errors(&self) -> Vec<(f64, f64)> {
+        self.acc
+            .seg_final
+            .iter()
+            .map(|(p, o, n)| {
+                if *n > 0 {
+                    (p / f64::from(*n), o / f64::from(*n))
+                } else {
+                    (f64::NAN, f64::NAN)
+                }
+            })
+            .collect()
+    }
+
+    fn episode_stats(&self, pos_err: f64, ori_err: f64) -> EpisodeStats {
+        let a = &self.acc;
+        let dur = self.time().max(1e-9);
+        let settling = match a.last_violation {
+            None => 0.0,
+            Some(t) if t + 1e-9 < self.time() => t + self.shared.spec.control_dt,
+            Some(_) => f64::NAN,
+        };
+        EpisodeStats {
+            ret: a.ret,
+            length: self.steps,
+            success: self.success,
+            final_pos_err: pos_err,
+            final_ori_err: ori_err,
+            settling_time: settling,
+            effort_rms: (a.effort_sq / a.n_phys.max(1) as f64).sqrt(),
+            chattering: a.tv / dur,
+            effort_above_hover_rms: (a.effort_hover_sq / a.n_phys.max(1) as f64).sqrt(),
+            overshoot: a.overshoot,
+        }
+    }
+
+    /// Writes the observation of the current measured state.
+    pub fn observe(&self, obs: &mut [f32]) {
+        let sh = &self.shared;
+        let q = &self.q_obs;
+        let c = sh.config.limits.arena_center;
+        let v = self.v_obs;
+        let ee = fk(&sh.model, q);
+        let goal = self.goal();
+        let rerr = Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis();
+        let mut o = [0.0f64; OBS_BASE];
+        o[0] = q[0] - c[0];
+        o[1] = q[1] - c[1];
+        o[2] = q[2] - c[2];
+        o[3] = q[3];
+        o[4] = q[4];
+        o[5] = q[5].sin();
+        o[6] = q[5].cos();
+        o[7] = q[6];
+        o[8] = q[7];
+        o[9..17].copy_from_slice(&v);
+        for k in 0..3 {
+            o[17 + k] = ee.pos[k] - c[k];
+            o[20 + k] = ee.rot[(k, 0)];
+            o[23 + k] = ee.rot[(k, 1)];
+            o[26 + k] = goal.pos[k] - ee.pos[k];
+            o[29 + k] = goal.rot[(k, 0)];
+            o[32 + k] = goal.rot[(k, 1)];
+            o[35 + k] = rerr[k];
+        }
+        o[38] = f64::from(u8::from(self.payload_held()));
+        o[39] = 1.0 - self.steps as f64 / sh.spec.max_steps as f64;
+        let gz = self.goal_zeta();
+        let zeta = [q[0], q[1], q[2], q[5], q[6], q[7]];
+        for k in 0..6 {
+            o[40 + k] = gz[k] - zeta[k];
+        }
+        o[43] = crate::kinematics::wrap_angle(o[43]);
+        for (dst, src) in obs.iter_mut().zip(o.iter()) {
+            *dst = *src as f32;
+        }
+        for (dst, src) in obs[OBS_BASE..].iter_mut().zip(self.prev_action.iter()) {
+            *dst = *src as f32;
+        }
+    }
+}

@@ -1,0 +1,213 @@
+//! The analytic reference policy: the DOB controller's action in the env's action mode,
+//! from the same measurement the agent observes, and what its work costs.
+
+// Index loops mirror the per-component formulas of the action and observation layouts.
+#![allow(clippy::needless_range_loop)]
+
+use serde::{Deserialize, Serialize};
+
+use super::Env;
+use super::TaskState;
+use super::config::{ActionMode, MAX_ACT};
+use crate::kinematics::{fk, rotation_angle};
+
+/// What the reference policy's work costs per agent step ([`Env::reference_cost`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceCost {
+    /// The control-rate decision (ns).
+    pub decision_ns: f64,
+    /// One physics-rate controller call (ns).
+    pub inner_call_ns: f64,
+    /// Physics-rate controller calls per agent step.
+    pub inner_calls: u32,
+}
+
+impl ReferenceCost {
+    /// Everything per agent step (µs).
+    pub fn total_us(&self) -> f64 {
+        (self.decision_ns + f64::from(self.inner_calls) * self.inner_call_ns) / 1e3
+    }
+}
+
+impl Env {
+    /// Wall time of the analytic reference policy's work for one agent step in this env's
+    /// action mode, measured on copies of this env (nothing here changes), on the calling
+    /// thread: the median over 5 blocks of `calls` calls of the control-rate decision, and of
+    /// one physics-rate controller call (the DOB inner loop in `dob` mode, the trajectory and
+    /// the whole tracking controller in `setpoint` mode, none in `motor` mode, where the
+    /// decision is the whole DOB at the control rate). A learned policy in the same mode
+    /// pays the same physics-rate calls besides its own decision.
+    pub fn reference_cost(&self, calls: usize) -> ReferenceCost {
+        use std::hint::black_box;
+        use std::time::Instant;
+        let calls = calls.max(1);
+        let median_ns = |mut f: Box<dyn FnMut() + '_>| {
+            let mut blocks: Vec<f64> = (0..5)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    for _ in 0..calls {
+                        f();
+                    }
+                    t0.elapsed().as_nanos() as f64 / calls as f64
+                })
+                .collect();
+            blocks.sort_by(f64::total_cmp);
+            blocks[2]
+        };
+        let mut env = self.clone();
+        let decision_ns = median_ns(Box::new(|| {
+            env.update_reference_gripper();
+            env.update_reference();
+            black_box(&env.ref_action);
+        }));
+        let sh = &self.shared;
+        let model = sh.model.clone();
+        let dt = sh.dt;
+        let q = self.q_meas;
+        let t = self.time();
+        let mut ctrl = self.ctrl.clone();
+        let qdd: [f64; 6] =
+            std::array::from_fn(|k| self.ref_action[k] * sh.config.actions.acc_scale[k]);
+        let (inner_call_ns, inner_calls) = match sh.config.action_mode {
+            ActionMode::Motor => (0.0, 0),
+            ActionMode::Dob => (
+                median_ns(Box::new(|| {
+                    black_box(ctrl.step_acceleration(&model, black_box(&q), &qdd, dt));
+                })),
+                sh.substeps,
+            ),
+            ActionMode::Setpoint => {
+                let inner = self.inner;
+                (
+                    median_ns(Box::new(|| {
+                        let r = inner.eval(black_box(t));
+                        black_box(ctrl.step(&model, black_box(&q), &r, dt));
+                    })),
+                    sh.substeps,
+                )
+            }
+        };
+        ReferenceCost {
+            decision_ns,
+            inner_call_ns,
+            inner_calls,
+        }
+    }
+
+    /// The analytic reference policy's action in this env's action mode, computed from the
+    /// same measured state the agent sees, at the current step boundary.
+    pub fn reference_action(&self, out: &mut [f32]) {
+        for (dst, src) in out
+            .iter_mut()
+            .zip(self.ref_action.iter().take(self.shared.spec.act_dim))
+        {
+            *dst = src.clamp(-1.0, 1.0) as f32;
+        }
+    }
+
+    /// Computes the reference action at the step boundary (once per step, whether or not
+    /// anyone reads it, so it never changes the episode).
+    pub(super) fn update_reference(&mut self) {
+        let sh = self.shared.clone();
+        let cfg = &sh.config;
+        let t = self.time();
+        let reference = self.planner.eval(t);
+        let mut a = [0.0f64; MAX_ACT];
+        match cfg.action_mode {
+            ActionMode::Motor => {
+                // The DOB controller sampled at the control rate on the agent's observation.
+                let o = self
+                    .ctrl
+                    .step(&sh.model, &self.q_obs, &reference, sh.spec.control_dt);
+                self.v_obs = self.ctrl.velocity_estimates();
+                let r = &self.model.config.rotors;
+                for i in 0..4 {
+                    a[i] = 2.0 * (o.inputs.rotor[i] - r.thrust_min) / (r.thrust_max - r.thrust_min)
+                        - 1.0;
+                }
+                let tl = self.model.config.joints.torque_limit;
+                a[4] = o.inputs.joint[0] / tl;
+                a[5] = o.inputs.joint[1] / tl;
+            }
+            ActionMode::Dob => {
+                // Outer PD of eq. (20) at the control rate on the measurement and velocity
+                // estimates over the control period (what the agent observes).
+                let q = &self.q_obs;
+                let v = &self.v_obs;
+                let zeta = [q[0], q[1], q[2], q[5], q[6], q[7]];
+                let v = [v[0], v[1], v[2], v[5], v[6], v[7]];
+                for k in 0..6 {
+                    let mut e = reference.0[k] - zeta[k];
+                    if k == 3 {
+                        e = crate::kinematics::wrap_angle(e);
+                    }
+                    let qdd = reference.2[k]
+                        + cfg.reference.dob_kp[k] * e
+                        + cfg.reference.dob_kd[k] * (reference.1[k] - v[k]);
+                    a[k] = qdd / cfg.actions.acc_scale[k];
+                }
+            }
+            ActionMode::Setpoint => {
+                let (c, h) = self.setpoint_box();
+                let mut goal = self.planner.end();
+                goal[3] = crate::kinematics::wrap_angle(goal[3]);
+                for k in 0..6 {
+                    a[k] = (goal[k] - c[k]) / h[k];
+                }
+            }
+        }
+        if cfg.task.has_gripper() {
+            a[6] = self.reference_gripper();
+        }
+        self.ref_action = a;
+    }
+
+    /// PickPlace reference grasp/release decision from the measured end-effector pose,
+    /// updated at every step boundary (so it does not depend on whether anyone asks).
+    pub(super) fn update_reference_gripper(&mut self) {
+        let sh = self.shared.clone();
+        let pc = &sh.config.pick_place;
+        let t = self.time();
+        let ee = fk(&sh.model, &self.q_obs);
+        let TaskState::PickPlace {
+            object,
+            place,
+            held,
+            placed,
+            ref_closed,
+            ref_in_tol_since,
+            ..
+        } = &mut self.task
+        else {
+            return;
+        };
+        if *placed {
+            *ref_closed = false;
+            return;
+        }
+        let (target, pos_tol, ori_tol) = if *held {
+            (place, pc.place_pos_tol, pc.place_ori_tol)
+        } else {
+            (object, pc.grasp_pos_tol, pc.grasp_ori_tol)
+        };
+        let within = (ee.pos - target.pos).norm() < 0.75 * pos_tol
+            && rotation_angle(&ee.rot, &target.rot) < 0.75 * ori_tol;
+        if within {
+            let since = *ref_in_tol_since.get_or_insert(t);
+            if t - since >= pc.reference_settle_time - 1e-9 {
+                *ref_closed = !*held;
+            }
+        } else {
+            *ref_in_tol_since = None;
+        }
+    }
+
+    pub(super) fn reference_gripper(&self) -> f64 {
+        match &self.task {
+            TaskState::PickPlace {
+                ref_closed: true, ..
+            } => 1.0,
+            _ => -1.0,
+        }
+    }
+}
