@@ -189,7 +189,7 @@ impl Batch {
     pub fn reward_term_rows(&self) -> Vec<f64> {
         self.slots
             .iter()
-            .flat_map(|s| s.info.reward_terms)
+            .flat_map(|s| s.info.reward_terms.to_array())
             .collect()
     }
     /// Statistics of the episodes that ended in the last step, `[N × EpisodeStats::WIDTH]`

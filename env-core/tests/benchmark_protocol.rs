@@ -154,7 +154,7 @@ fn the_carry_delay_keeps_the_goal_at_the_grasp_pose() {
         for k in 0..600 {
             let a = b.reference_actions().to_vec();
             b.step(&a).unwrap();
-            if grasped.is_none() && b.info(0).unwrap().reward_terms[7] > 0.0 {
+            if grasped.is_none() && b.info(0).unwrap().reward_terms.grasp > 0.0 {
                 grasped = Some(k);
             }
             trace.push(b.observations()[dx..dx + 3].to_vec());

@@ -83,7 +83,7 @@ fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
         h.f32s(b.final_observations());
         for i in 0..4 {
             let info = b.info(i).unwrap();
-            seen[0] += usize::from(info.reward_terms[7] > 0.0);
+            seen[0] += usize::from(info.reward_terms.grasp > 0.0);
             seen[1] += usize::from(info.termination.is_some());
             seen[2] += usize::from(info.truncated);
         }

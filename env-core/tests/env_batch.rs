@@ -76,10 +76,16 @@ fn reward_terms_sum_exactly_to_the_reward() {
         b.step(&a).unwrap();
         for i in 0..4 {
             let info = b.info(i).unwrap();
-            assert_eq!(info.reward_terms.len(), REWARD_TERMS.len());
-            let sum = info.reward_terms.iter().fold(0.0, |s, v| s + v);
+            let t = info.reward_terms;
+            // Summed left to right in the documented order, as a user would add the info's
+            // terms, not with the env's own code.
+            let sum = t.pos + t.ori + t.effort + t.smooth + t.alive + t.success + t.crash + t.grasp;
             assert_eq!(sum.to_bits(), info.reward.to_bits());
             assert_eq!(b.rewards()[i].to_bits(), info.reward.to_bits());
+            // The terms are what the docs say they are (default weights 1 and 0.2).
+            assert_eq!(t.pos.to_bits(), (-info.pos_err).to_bits());
+            assert_eq!(t.ori.to_bits(), (-0.2 * info.ori_err).to_bits());
+            assert_eq!(t.to_array().len(), REWARD_TERMS.len());
         }
     }
 }
@@ -107,7 +113,7 @@ fn termination_and_truncation_are_separate_with_reasons() {
     let end = end.unwrap();
     assert_eq!(end.termination, Some(Termination::OutOfBounds));
     assert!(!end.truncated && b.terminated()[0] && !b.truncated()[0]);
-    assert!(end.reward_terms[6] < 0.0);
+    assert!(end.reward_terms.crash < 0.0);
     // Stepping a finished env without reset is an error in disabled mode; a masked reset fixes it.
     assert!(b.step(&up).is_err());
     b.reset_masked(&[true], None).unwrap();

@@ -49,7 +49,7 @@ pub use config::{
     NoiseSettings, Randomization, ReferenceConfig, RewardWeights, SeedStream,
 };
 pub use reference::ReferenceCost;
-pub use reward::{N_REWARD_TERMS, REWARD_TERMS};
+pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
 pub use spec::{EnvSpec, OBS_BASE, OBS_BASE_NAMES};
 pub use stats::EpisodeStats;
 pub use termination::Termination;
@@ -76,7 +76,7 @@ use crate::task::TaskKind;
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepInfo {
     /// Reward terms in [`REWARD_TERMS`] order.
-    pub reward_terms: [f64; N_REWARD_TERMS],
+    pub reward_terms: RewardTerms,
     /// The reward (sum of the terms in order).
     pub reward: f64,
     /// Terminated, and why.
@@ -773,7 +773,7 @@ impl Env {
         }
 
         // Task logic at the step boundary, on the true state.
-        let mut terms = [0.0f64; N_REWARD_TERMS];
+        let mut terms = RewardTerms::default();
         let mut termination = None;
         let ee = self.ee_true();
         let t = self.time();
@@ -790,7 +790,7 @@ impl Env {
                     let since = *in_tol_since.get_or_insert(t - sh.spec.control_dt);
                     if !self.success && t - since >= rc.hold_time - 1e-9 {
                         self.success = true;
-                        terms[5] = cfg.reward.success;
+                        terms.success = cfg.reward.success;
                         if rc.terminate_on_success {
                             termination = Some(Termination::Success);
                         }
@@ -821,7 +821,7 @@ impl Env {
                         *held = true;
                         *grasped_at = t;
                         payload = Some(*mass);
-                        terms[7] = cfg.reward.grasp;
+                        terms.grasp = cfg.reward.grasp;
                     }
                 } else if *held && !gripper_closed {
                     let (pe, oe) = (
@@ -833,7 +833,7 @@ impl Env {
                     if pe < pc.place_pos_tol && oe < pc.place_ori_tol {
                         *placed = true;
                         self.success = true;
-                        terms[5] = cfg.reward.success;
+                        terms.success = cfg.reward.success;
                         if pc.terminate_on_success {
                             termination = Some(Termination::Success);
                         }
@@ -895,11 +895,11 @@ impl Env {
                 None
             };
             if termination.is_some() {
-                terms[6] = -cfg.reward.crash;
+                terms.crash = -cfg.reward.crash;
             }
         }
         if termination == Some(Termination::Dropped) {
-            terms[6] = -cfg.reward.crash;
+            terms.crash = -cfg.reward.crash;
         }
         let truncated = termination.is_none() && self.steps >= sh.spec.max_steps;
         if cfg.task == TaskKind::Track && truncated {
@@ -908,11 +908,11 @@ impl Env {
 
         // Reward.
         let w = &cfg.reward;
-        if terms[6] != 0.0 {
+        if terms.crash != 0.0 {
             // A failure costs at least what the rest of the episode would have cost at the
             // error it ended with, so that ending an episode early never pays.
             let remaining = sh.spec.max_steps.saturating_sub(self.steps) as f64;
-            terms[6] -= remaining * (w.pos * pos_err + w.ori * ori_err);
+            terms.crash -= remaining * (w.pos * pos_err + w.ori * ori_err);
         }
         let inv = 1.0 / na as f64;
         let (mut eff, mut smooth) = (0.0, 0.0);
@@ -920,12 +920,12 @@ impl Env {
             eff += a[k] * a[k];
             smooth += (a[k] - self.prev_action[k]) * (a[k] - self.prev_action[k]);
         }
-        terms[0] = -w.pos * pos_err;
-        terms[1] = -w.ori * ori_err;
-        terms[2] = -w.effort * eff * inv;
-        terms[3] = -w.smooth * smooth * inv;
-        terms[4] = w.alive;
-        let reward = terms.iter().fold(0.0, |s, v| s + v);
+        terms.pos = -w.pos * pos_err;
+        terms.ori = -w.ori * ori_err;
+        terms.effort = -w.effort * eff * inv;
+        terms.smooth = -w.smooth * smooth * inv;
+        terms.alive = w.alive;
+        let reward = terms.sum();
         self.acc.ret += reward;
         self.prev_action = a;
 
