@@ -50,7 +50,7 @@ pub use config::{
 };
 pub use reference::ReferenceCost;
 pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
-pub use spec::{EnvSpec, OBS_BASE, OBS_BASE_NAMES};
+pub use spec::{EnvSpec, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry};
 pub use stats::EpisodeStats;
 pub use termination::Termination;
 
@@ -1036,45 +1036,19 @@ impl Env {
     /// Writes the observation of the current measured state.
     pub fn observe(&self, obs: &mut [f32]) {
         let sh = &self.shared;
-        let q = &self.q_obs;
-        let c = sh.config.limits.arena_center;
-        let v = self.v_obs;
-        let ee = fk(&sh.model, q);
+        let ee = fk(&sh.model, &self.q_obs);
         let goal = self.goal();
-        let rerr = Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis();
-        let mut o = [0.0f64; OBS_BASE];
-        o[0] = q[0] - c[0];
-        o[1] = q[1] - c[1];
-        o[2] = q[2] - c[2];
-        o[3] = q[3];
-        o[4] = q[4];
-        o[5] = q[5].sin();
-        o[6] = q[5].cos();
-        o[7] = q[6];
-        o[8] = q[7];
-        o[9..17].copy_from_slice(&v);
-        for k in 0..3 {
-            o[17 + k] = ee.pos[k] - c[k];
-            o[20 + k] = ee.rot[(k, 0)];
-            o[23 + k] = ee.rot[(k, 1)];
-            o[26 + k] = goal.pos[k] - ee.pos[k];
-            o[29 + k] = goal.rot[(k, 0)];
-            o[32 + k] = goal.rot[(k, 1)];
-            o[35 + k] = rerr[k];
-        }
-        o[38] = f64::from(u8::from(self.payload_held()));
-        o[39] = 1.0 - self.steps as f64 / sh.spec.max_steps as f64;
-        let gz = self.goal_zeta();
-        let zeta = [q[0], q[1], q[2], q[5], q[6], q[7]];
-        for k in 0..6 {
-            o[40 + k] = gz[k] - zeta[k];
-        }
-        o[43] = crate::kinematics::wrap_angle(o[43]);
-        for (dst, src) in obs.iter_mut().zip(o.iter()) {
-            *dst = *src as f32;
-        }
-        for (dst, src) in obs[OBS_BASE..].iter_mut().zip(self.prev_action.iter()) {
-            *dst = *src as f32;
-        }
+        let m = spec::Measured {
+            q: self.q_obs,
+            v: self.v_obs,
+            center: sh.config.limits.arena_center,
+            ee,
+            rot_err: Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis(),
+            goal,
+            held: self.payload_held(),
+            time_left: 1.0 - self.steps as f64 / sh.spec.max_steps as f64,
+            goal_zeta: self.goal_zeta(),
+        };
+        spec::write_observation(&m, &self.prev_action, obs);
     }
 }

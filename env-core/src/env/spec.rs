@@ -1,66 +1,255 @@
-//! The spaces: the observation layout (names, documented bounds) and [`EnvSpec`].
+//! The spaces: the observation layout, declared once as a table of name, meaning, bounds and
+//! writer ([`OBS_LAYOUT`]), and [`EnvSpec`]. The names, the bounds and the observation itself
+//! are all read from the table.
 
-// Index loops mirror the per-component formulas of the action and observation layouts.
-#![allow(clippy::needless_range_loop)]
+use std::f64::consts::PI;
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::config::ActionMode;
 use super::config::EnvConfig;
+use crate::kinematics::{Pose, wrap_angle};
 use crate::task::TaskKind;
 
-/// Names of the observation entries before the previous action.
-pub const OBS_BASE_NAMES: [&str; OBS_BASE] = [
-    "X",
-    "Y",
-    "Z", // measured body position − arena centre (m)
-    "phi",
-    "theta",
-    "sin_psi",
-    "cos_psi", // measured attitude
-    "theta1",
-    "theta2", // measured joint angles
-    "vX",
-    "vY",
-    "vZ", // DOB velocity estimates (m/s)
-    "dphi",
-    "dtheta",
-    "dpsi", // Euler-rate estimates (rad/s)
-    "dtheta1",
-    "dtheta2", // joint-rate estimates
-    "x_e",
-    "y_e",
-    "z_e", // FK of the measured pose − arena centre
-    "Rxx_e",
-    "Rxy_e",
-    "Rxz_e",
-    "Ryx_e",
-    "Ryy_e",
-    "Ryz_e", // ee x and y axes in {I}
-    "dx_goal",
-    "dy_goal",
-    "dz_goal", // goal position − ee position
-    "Rxx_goal",
-    "Rxy_goal",
-    "Rxz_goal",
-    "Ryx_goal",
-    "Ryy_goal",
-    "Ryz_goal", // goal x, y axes
-    "rx_err",
-    "ry_err",
-    "rz_err",       // rotation vector of R_goal·R_eeᵀ (rad)
-    "payload_held", // 1 while an object is held
-    "time_left",    // fraction of the episode left
-    "dX_goal_q",
-    "dY_goal_q",
-    "dZ_goal_q",
-    "dpsi_goal_q",
-    "dtheta1_goal_q",
-    "dtheta2_goal_q", // goal in ζ space (its IK, eqs. 6–13) − measured ζ (ψ wrapped)
+/// What the observation is computed from at a step boundary: the control period's
+/// measurement and what the task says about the goal.
+pub(super) struct Measured {
+    /// Measured paper coordinates `[X, Y, Z, φ, θ, ψ, θ1, θ2]`.
+    pub q: [f64; 8],
+    /// Velocity estimates in the same order.
+    pub v: [f64; 8],
+    /// Arena centre (m).
+    pub center: [f64; 3],
+    /// End-effector pose from the FK of `q`.
+    pub ee: Pose,
+    /// The task's current goal.
+    pub goal: Pose,
+    /// Rotation vector of `R_goal·R_eeᵀ` (rad).
+    pub rot_err: Vector3<f64>,
+    /// The task's object is held.
+    pub held: bool,
+    /// Fraction of the episode left.
+    pub time_left: f64,
+    /// The goal in ζ space (its IK).
+    pub goal_zeta: [f64; 6],
+}
+
+/// What an entry's bounds depend on.
+pub(super) struct BoundsOf {
+    arena_half: [f64; 3],
+    /// The largest arena half-extent (m).
+    span: f64,
+    max_speed: f64,
+    max_joint_rate: f64,
+}
+
+/// One observation entry.
+pub struct ObsEntry {
+    /// Name (`spec.obs_names`).
+    pub name: &'static str,
+    /// Meaning and unit.
+    pub doc: &'static str,
+    /// The entry lies in `[lo, hi]` with `hi` this and `lo = −hi` (or 0 when `flag`).
+    half_range: fn(&BoundsOf) -> f64,
+    /// A flag or fraction in `[0, 1]`.
+    flag: bool,
+    value: fn(&Measured) -> f64,
+}
+
+const fn e(
+    name: &'static str,
+    doc: &'static str,
+    half_range: fn(&BoundsOf) -> f64,
+    value: fn(&Measured) -> f64,
+) -> ObsEntry {
+    ObsEntry {
+        name,
+        doc,
+        half_range,
+        flag: false,
+        value,
+    }
+}
+
+/// ζ of measured paper coordinates.
+fn zeta(q: &[f64; 8]) -> [f64; 6] {
+    [q[0], q[1], q[2], q[5], q[6], q[7]]
+}
+
+// Bounds: the arena (episodes end at its faces; 1 m margin for the measurement noise and the
+// arm), angles, unit vectors, the simulator's divergence limits for the rates, and [0, 1] for
+// flags.
+const UNIT: fn(&BoundsOf) -> f64 = |_| 1.0;
+const ARENA_X: fn(&BoundsOf) -> f64 = |b| b.arena_half[0] + 1.0;
+const ARENA_Y: fn(&BoundsOf) -> f64 = |b| b.arena_half[1] + 1.0;
+const ARENA_Z: fn(&BoundsOf) -> f64 = |b| b.arena_half[2] + 1.0;
+const SPEED: fn(&BoundsOf) -> f64 = |b| 2.0 * b.max_speed;
+const EULER_RATE: fn(&BoundsOf) -> f64 = |_| 1.0e4;
+const JOINT_RATE: fn(&BoundsOf) -> f64 = |b| 2.0 * b.max_joint_rate;
+const REACH: fn(&BoundsOf) -> f64 = |b| 2.0 * b.span + 3.0;
+const ROT_VEC: fn(&BoundsOf) -> f64 = |_| PI + 0.01;
+
+/// The observation before the previous action, in order.
+pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
+    e(
+        "X",
+        "measured body position − arena centre (m)",
+        ARENA_X,
+        |m| m.q[0] - m.center[0],
+    ),
+    e("Y", "", ARENA_Y, |m| m.q[1] - m.center[1]),
+    e("Z", "", ARENA_Z, |m| m.q[2] - m.center[2]),
+    e("phi", "measured roll (rad)", |_| PI + 0.1, |m| m.q[3]),
+    e(
+        "theta",
+        "measured pitch (rad)",
+        |_| PI / 2.0 + 0.1,
+        |m| m.q[4],
+    ),
+    e("sin_psi", "sine of the measured yaw", UNIT, |m| {
+        m.q[5].sin()
+    }),
+    e("cos_psi", "cosine of the measured yaw", UNIT, |m| {
+        m.q[5].cos()
+    }),
+    e(
+        "theta1",
+        "measured joint angles (rad)",
+        |_| 2.0 * PI,
+        |m| m.q[6],
+    ),
+    e("theta2", "", |_| 2.0 * PI, |m| m.q[7]),
+    e("vX", "velocity estimates, world frame (m/s)", SPEED, |m| {
+        m.v[0]
+    }),
+    e("vY", "", SPEED, |m| m.v[1]),
+    e("vZ", "", SPEED, |m| m.v[2]),
+    e("dphi", "Euler-rate estimates (rad/s)", EULER_RATE, |m| {
+        m.v[3]
+    }),
+    e("dtheta", "", EULER_RATE, |m| m.v[4]),
+    e("dpsi", "", EULER_RATE, |m| m.v[5]),
+    e("dtheta1", "joint-rate estimates (rad/s)", JOINT_RATE, |m| {
+        m.v[6]
+    }),
+    e("dtheta2", "", JOINT_RATE, |m| m.v[7]),
+    e(
+        "x_e",
+        "FK of the measured pose − arena centre (m)",
+        |b| b.arena_half[0] + 1.5,
+        |m| m.ee.pos[0] - m.center[0],
+    ),
+    e(
+        "y_e",
+        "",
+        |b| b.arena_half[1] + 1.5,
+        |m| m.ee.pos[1] - m.center[1],
+    ),
+    e(
+        "z_e",
+        "",
+        |b| b.arena_half[2] + 1.5,
+        |m| m.ee.pos[2] - m.center[2],
+    ),
+    e("Rxx_e", "end-effector x axis in {I}", UNIT, |m| {
+        m.ee.rot[(0, 0)]
+    }),
+    e("Rxy_e", "", UNIT, |m| m.ee.rot[(1, 0)]),
+    e("Rxz_e", "", UNIT, |m| m.ee.rot[(2, 0)]),
+    e("Ryx_e", "end-effector y axis in {I}", UNIT, |m| {
+        m.ee.rot[(0, 1)]
+    }),
+    e("Ryy_e", "", UNIT, |m| m.ee.rot[(1, 1)]),
+    e("Ryz_e", "", UNIT, |m| m.ee.rot[(2, 1)]),
+    e(
+        "dx_goal",
+        "goal position − end-effector position (m)",
+        REACH,
+        |m| m.goal.pos[0] - m.ee.pos[0],
+    ),
+    e("dy_goal", "", REACH, |m| m.goal.pos[1] - m.ee.pos[1]),
+    e("dz_goal", "", REACH, |m| m.goal.pos[2] - m.ee.pos[2]),
+    e("Rxx_goal", "goal x axis in {I}", UNIT, |m| {
+        m.goal.rot[(0, 0)]
+    }),
+    e("Rxy_goal", "", UNIT, |m| m.goal.rot[(1, 0)]),
+    e("Rxz_goal", "", UNIT, |m| m.goal.rot[(2, 0)]),
+    e("Ryx_goal", "goal y axis in {I}", UNIT, |m| {
+        m.goal.rot[(0, 1)]
+    }),
+    e("Ryy_goal", "", UNIT, |m| m.goal.rot[(1, 1)]),
+    e("Ryz_goal", "", UNIT, |m| m.goal.rot[(2, 1)]),
+    e(
+        "rx_err",
+        "rotation vector of R_goal·R_eeᵀ (rad)",
+        ROT_VEC,
+        |m| m.rot_err[0],
+    ),
+    e("ry_err", "", ROT_VEC, |m| m.rot_err[1]),
+    e("rz_err", "", ROT_VEC, |m| m.rot_err[2]),
+    ObsEntry {
+        name: "payload_held",
+        doc: "1 while the task's object is held",
+        half_range: UNIT,
+        flag: true,
+        value: |m| f64::from(u8::from(m.held)),
+    },
+    ObsEntry {
+        name: "time_left",
+        doc: "fraction of the episode left",
+        half_range: UNIT,
+        flag: true,
+        value: |m| m.time_left,
+    },
+    e(
+        "dX_goal_q",
+        "goal in ζ space (its IK, eqs. 6–13) − measured ζ (m, rad; ψ wrapped)",
+        REACH,
+        |m| m.goal_zeta[0] - zeta(&m.q)[0],
+    ),
+    e("dY_goal_q", "", REACH, |m| m.goal_zeta[1] - zeta(&m.q)[1]),
+    e("dZ_goal_q", "", REACH, |m| m.goal_zeta[2] - zeta(&m.q)[2]),
+    e("dpsi_goal_q", "", ROT_VEC, |m| {
+        wrap_angle(m.goal_zeta[3] - zeta(&m.q)[3])
+    }),
+    e(
+        "dtheta1_goal_q",
+        "",
+        |_| 4.0 * PI,
+        |m| m.goal_zeta[4] - zeta(&m.q)[4],
+    ),
+    e(
+        "dtheta2_goal_q",
+        "",
+        |_| 4.0 * PI,
+        |m| m.goal_zeta[5] - zeta(&m.q)[5],
+    ),
 ];
 
-/// Length of [`OBS_BASE_NAMES`].
+/// Length of [`OBS_LAYOUT`].
 pub const OBS_BASE: usize = 46;
+
+/// Names of the observation entries before the previous action (from [`OBS_LAYOUT`]).
+pub const OBS_BASE_NAMES: [&str; OBS_BASE] = {
+    let mut names = [""; OBS_BASE];
+    let mut k = 0;
+    while k < OBS_BASE {
+        names[k] = OBS_LAYOUT[k].name;
+        k += 1;
+    }
+    names
+};
+
+/// Writes the observation entries of [`OBS_LAYOUT`] (f32), then the previous action.
+pub(super) fn write_observation(m: &Measured, prev_action: &[f64], obs: &mut [f32]) {
+    for (dst, entry) in obs.iter_mut().zip(OBS_LAYOUT.iter()) {
+        *dst = (entry.value)(m) as f32;
+    }
+    for (dst, src) in obs[OBS_BASE..].iter_mut().zip(prev_action.iter()) {
+        *dst = *src as f32;
+    }
+}
 
 /// Static description of an environment's spaces.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,54 +278,25 @@ pub struct EnvSpec {
     pub reward_terms: Vec<String>,
 }
 
-/// Bounds of every observation entry: the arena (episodes end at its faces; 1 m margin for
-/// the measurement noise and the arm), angles, unit vectors, the simulator's divergence
-/// limits for the rates, and [0, 1] or [−1, 1] for flags and actions.
+/// Bounds of every observation entry (from [`OBS_LAYOUT`]), then `[−1, 1]` for the previous
+/// action.
 pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, Vec<f32>) {
     let l = &cfg.limits;
     let lim = crate::sim::DivergenceLimits::default();
-    let pi = std::f64::consts::PI;
-    let span = l.arena_half.iter().fold(0.0f64, |m, v| m.max(*v));
-    let mut hi = vec![0.0f64; OBS_BASE];
-    for k in 0..3 {
-        hi[k] = l.arena_half[k] + 1.0;
-        hi[17 + k] = l.arena_half[k] + 1.5;
-        hi[26 + k] = 2.0 * span + 3.0;
-        hi[35 + k] = pi + 0.01;
-    }
-    hi[3] = pi + 0.1;
-    hi[4] = pi / 2.0 + 0.1;
-    hi[5] = 1.0;
-    hi[6] = 1.0;
-    hi[7] = 2.0 * pi;
-    hi[8] = 2.0 * pi;
-    for k in 9..12 {
-        hi[k] = 2.0 * lim.max_speed;
-    }
-    for k in 12..15 {
-        hi[k] = 1.0e4;
-    }
-    hi[15] = 2.0 * lim.max_joint_rate;
-    hi[16] = 2.0 * lim.max_joint_rate;
-    for k in 20..26 {
-        hi[k] = 1.0;
-    }
-    for k in 29..35 {
-        hi[k] = 1.0;
-    }
-    hi[38] = 1.0;
-    hi[39] = 1.0;
-    for k in 0..3 {
-        hi[40 + k] = 2.0 * span + 3.0;
-    }
-    hi[43] = pi + 0.01;
-    hi[44] = 4.0 * pi;
-    hi[45] = 4.0 * pi;
-    let mut lo: Vec<f64> = hi.iter().map(|v| -v).collect();
-    lo[38] = 0.0;
-    lo[39] = 0.0;
-    let mut low: Vec<f32> = lo.iter().map(|v| *v as f32).collect();
-    let mut high: Vec<f32> = hi.iter().map(|v| *v as f32).collect();
+    let b = BoundsOf {
+        arena_half: l.arena_half,
+        span: l.arena_half.iter().fold(0.0f64, |m, v| m.max(*v)),
+        max_speed: lim.max_speed,
+        max_joint_rate: lim.max_joint_rate,
+    };
+    let (mut low, mut high): (Vec<f32>, Vec<f32>) = OBS_LAYOUT
+        .iter()
+        .map(|entry| {
+            let hi = (entry.half_range)(&b);
+            let lo = if entry.flag { 0.0 } else { -hi };
+            (lo as f32, hi as f32)
+        })
+        .unzip();
     low.extend(std::iter::repeat_n(-1.0, act_dim));
     high.extend(std::iter::repeat_n(1.0, act_dim));
     (low, high)
