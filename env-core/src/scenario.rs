@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{Controller, ControllerKind, DobGains, DobOutput, FmrlcGains, ZetaTrajectory};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
-use crate::kinematics::{EePose, IkOptions, euler_zyx, ik, rotation_angle};
+use crate::kinematics::{EePose, IkOptions, Pose, euler_zyx, ik, rotation_angle};
 use crate::model::Model;
 use crate::rng::Rng;
 use crate::sim::{Sim, SimConfig};
@@ -147,6 +147,73 @@ impl ScenarioConfig {
             return Err(Error::config("payload_kg", "must be >= 0"));
         }
         Ok(())
+    }
+}
+
+/// The scenario's timeline in physics steps of `dt`: when each segment starts, its ζ set
+/// point (the IK, eqs. 6–13, of its target) and move time, and the pick and release. One
+/// definition for [`run_controller`] and `Track-v1`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    /// Physics step (s).
+    pub dt: f64,
+    /// The physics step at which each segment starts.
+    pub segment_steps: Vec<u64>,
+    /// Each segment's ζ set point.
+    pub zeta: Vec<[f64; 6]>,
+    /// Each segment's end-effector target.
+    pub targets: Vec<Pose>,
+    /// Each segment's quintic duration (s).
+    pub move_time: Vec<f64>,
+    /// The physics step at which the object is grasped.
+    pub pick_step: u64,
+    /// The physics step at which it is released.
+    pub release_step: u64,
+    /// Its mass (kg).
+    pub payload_kg: f64,
+}
+
+impl Schedule {
+    /// The timeline of `cfg` at physics step `dt`; an unreachable target is an error naming
+    /// it (`segments[i].target`) before anything runs.
+    pub fn new(cfg: &ScenarioConfig, model: &Model, dt: f64) -> Result<Self> {
+        let step_at = |t: f64| (t / dt).round() as u64;
+        let mut zeta = Vec::with_capacity(cfg.segments.len());
+        for (i, s) in cfg.segments.iter().enumerate() {
+            let (z, _) = ik(model, &s.target.to_pose(), IkOptions::default())
+                .map_err(|e| Error::config(format!("segments[{i}].target"), e.to_string()))?;
+            zeta.push(z);
+        }
+        Ok(Self {
+            dt,
+            segment_steps: cfg.segments.iter().map(|s| step_at(s.start)).collect(),
+            zeta,
+            targets: cfg.segments.iter().map(|s| s.target.to_pose()).collect(),
+            move_time: cfg.segments.iter().map(|s| s.move_time).collect(),
+            pick_step: step_at(cfg.pick_time),
+            release_step: step_at(cfg.release_time),
+            payload_kg: cfg.payload_kg,
+        })
+    }
+
+    /// The segment that starts at physics step `k`, if one does.
+    pub fn segment_starting(&self, k: u64) -> Option<usize> {
+        self.segment_steps.iter().position(|&s| s == k)
+    }
+
+    /// The payload from physics step `k` on, if it changes there: the object's mass at the
+    /// pick, 0 at the release.
+    pub fn payload_change(&self, k: u64) -> Option<f64> {
+        if k == self.pick_step {
+            Some(self.payload_kg)
+        } else {
+            (k == self.release_step).then_some(0.0)
+        }
+    }
+
+    /// The quintic to segment `i` from `from`, starting at physics step `k`.
+    pub fn segment_trajectory(&self, i: usize, from: [f64; 6], k: u64) -> ZetaTrajectory {
+        ZetaTrajectory::new(from, self.zeta[i], k as f64 * self.dt, self.move_time[i])
     }
 }
 
@@ -355,17 +422,9 @@ pub fn run_controller(
     cfg.validate()?;
     let n_steps = (cfg.duration / cfg.dt).round() as u64;
     let step_at = |t: f64| (t / cfg.dt).round() as u64;
-    let pick_step = step_at(cfg.pick_time);
-    let release_step = step_at(cfg.release_time);
-    let seg_steps: Vec<u64> = cfg.segments.iter().map(|s| step_at(s.start)).collect();
-
-    // IK of every target first: an unreachable target is an error before anything runs.
-    let mut zeta_targets = Vec::with_capacity(cfg.segments.len());
-    for (i, s) in cfg.segments.iter().enumerate() {
-        let (z, _) = ik(&model, &s.target.to_pose(), IkOptions::default())
-            .map_err(|e| Error::config(format!("segments[{i}].target"), e.to_string()))?;
-        zeta_targets.push(z);
-    }
+    let schedule = Schedule::new(cfg, &model, cfg.dt)?;
+    let (pick_step, release_step) = (schedule.pick_step, schedule.release_step);
+    let seg_steps = &schedule.segment_steps;
 
     let x0 = State::at_rest(
         Vector3::from(cfg.initial_position),
@@ -411,15 +470,12 @@ pub fn run_controller(
 
     for k in 0..n_steps {
         let t = k as f64 * cfg.dt;
-        if let Some(i) = seg_steps.iter().position(|&s| s == k) {
+        if let Some(i) = schedule.segment_starting(k) {
             seg = i;
-            traj = ZetaTrajectory::new(traj.end(), zeta_targets[i], t, cfg.segments[i].move_time);
+            traj = schedule.segment_trajectory(i, traj.end(), k);
         }
-        if k == pick_step {
-            sim.set_payload(cfg.payload_kg)?;
-        }
-        if k == release_step {
-            sim.set_payload(0.0)?;
+        if let Some(kg) = schedule.payload_change(k) {
+            sim.set_payload(kg)?;
         }
         let reference = traj.eval(t);
         if k % u64::from(cfg.control_every) == 0 {
@@ -495,7 +551,7 @@ pub fn run_controller(
             index: i,
             span: [s.start, b as f64 * cfg.dt],
             target: s.target,
-            zeta_target: zeta_targets[i],
+            zeta_target: schedule.zeta[i],
             final_pos_err_m: mean(&pos_err[last..b]),
             final_ori_err_rad: mean(&ori_err[last..b]),
             settling_time_s: settled_from.map(|j| (j - a) as f64 * cfg.dt),

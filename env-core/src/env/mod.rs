@@ -66,11 +66,12 @@ use nalgebra::{Rotation3, Vector3};
 use crate::control::{Controller, ControllerKind, ZetaTrajectory};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
-use crate::kinematics::{IkOptions, Pose, fk, ik, rotation_angle};
+use crate::kinematics::{Pose, fk, rotation_angle};
 use crate::model::Model;
 use crate::rng::Rng;
+use crate::scenario::Schedule;
 use crate::sim::{Sim, SimConfig};
-use crate::task::TaskKind;
+use crate::task::{StepCtx, TaskKind, TaskState, draw};
 
 /// What one agent step produced besides observation and reward.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -111,10 +112,8 @@ pub struct EnvShared {
     pub spec: EnvSpec,
     substeps: u32,
     dt: f64,
-    track_zeta: Vec<[f64; 6]>,
-    track_seg_steps: Vec<u64>,
-    track_pick_step: u64,
-    track_release_step: u64,
+    /// `Track-v1`'s timeline.
+    schedule: Option<Schedule>,
     setpoint_move_time: f64,
 }
 
@@ -141,29 +140,22 @@ impl EnvShared {
         let max_steps = (config.episode_seconds * config.control_hz)
             .round()
             .max(1.0) as u64;
-        let s = &config.track.scenario;
-        let step_at = |t: f64| (t / dt).round() as u64;
-        let mut track_zeta = Vec::new();
-        if config.task == TaskKind::Track {
-            for (i, seg) in s.segments.iter().enumerate() {
-                let (z, _) =
-                    ik(&model, &seg.target.to_pose(), IkOptions::default()).map_err(|e| {
-                        Error::config(
-                            format!("track.scenario.segments[{i}].target"),
-                            e.to_string(),
-                        )
-                    })?;
-                track_zeta.push(z);
-            }
-        }
+        let schedule = if config.task == TaskKind::Track {
+            Some(
+                Schedule::new(&config.track.scenario, &model, dt).map_err(|e| match e {
+                    Error::InvalidConfig { field, reason } => {
+                        Error::config(format!("track.scenario.{field}"), reason)
+                    }
+                    other => other,
+                })?,
+            )
+        } else {
+            None
+        };
         let setpoint_move_time = config
             .actions
             .setpoint_move_time
-            .unwrap_or(match config.task {
-                TaskKind::Reach => config.reach.reference_move_time,
-                TaskKind::PickPlace => config.pick_place.reference_move_time,
-                TaskKind::Track => s.segments.first().map_or(5.0, |g| g.move_time),
-            });
+            .unwrap_or_else(|| config.task.reference_move_time(&config));
         Ok(Arc::new(Self {
             spec: EnvSpec {
                 task: config.task,
@@ -178,10 +170,7 @@ impl EnvShared {
                 max_steps,
                 reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
             },
-            track_seg_steps: s.segments.iter().map(|g| step_at(g.start)).collect(),
-            track_pick_step: step_at(s.pick_time),
-            track_release_step: step_at(s.release_time),
-            track_zeta,
+            schedule,
             model,
             substeps,
             dt,
@@ -189,32 +178,6 @@ impl EnvShared {
             config,
         }))
     }
-}
-
-#[derive(Debug, Clone, PartialEq)]
-enum TaskState {
-    Reach {
-        goal: Pose,
-        goal_zeta: [f64; 6],
-        in_tol_since: Option<f64>,
-    },
-    PickPlace {
-        object: Pose,
-        object_zeta: [f64; 6],
-        place: Pose,
-        place_zeta: [f64; 6],
-        mass: f64,
-        held: bool,
-        /// The goal has moved on to the place pose (`carry_delay` after the grasp).
-        carrying: bool,
-        grasped_at: f64,
-        placed: bool,
-        ref_closed: bool,
-        ref_in_tol_since: Option<f64>,
-    },
-    Track {
-        segment: usize,
-    },
 }
 
 /// One environment.
@@ -292,6 +255,8 @@ impl Env {
         )?;
         let hold = ZetaTrajectory::hold([q0[0], q0[1], q0[2], q0[5], q0[6], q0[7]]);
         let stream = shared.config.seed_stream;
+        // A placeholder until the reset below draws the first episode.
+        let (_, task) = TaskState::reset(&shared.config, &model, &mut Rng::new(0, 0));
         let mut env = Self {
             model,
             sim,
@@ -319,7 +284,7 @@ impl Env {
             queue: [[0.0; MAX_ACT]; MAX_LATENCY + 1],
             wind: Vector3::zeros(),
             gust: Vector3::zeros(),
-            task: TaskState::Track { segment: 0 },
+            task,
             success: false,
             acc: Accum::default(),
             ref_action: [0.0; MAX_ACT],
@@ -352,57 +317,15 @@ impl Env {
     }
     /// The current goal pose of the end-effector.
     pub fn goal(&self) -> Pose {
-        match &self.task {
-            TaskState::Reach { goal, .. } => *goal,
-            TaskState::PickPlace {
-                object,
-                place,
-                carrying,
-                placed,
-                ..
-            } => {
-                if *carrying || *placed {
-                    *place
-                } else {
-                    *object
-                }
-            }
-            TaskState::Track { segment } => self.shared.config.track.scenario.segments[*segment]
-                .target
-                .to_pose(),
-        }
+        self.task.goal(self.shared.schedule.as_ref()).0
     }
     /// The current goal in ζ space `[X, Y, Z, ψ, θ1, θ2]` (the IK of [`Env::goal`]).
     pub fn goal_zeta(&self) -> [f64; 6] {
-        match &self.task {
-            TaskState::Reach { goal_zeta, .. } => *goal_zeta,
-            TaskState::PickPlace {
-                object_zeta,
-                place_zeta,
-                carrying,
-                placed,
-                ..
-            } => {
-                if *carrying || *placed {
-                    *place_zeta
-                } else {
-                    *object_zeta
-                }
-            }
-            TaskState::Track { segment } => self.shared.track_zeta[*segment],
-        }
+        self.task.goal(self.shared.schedule.as_ref()).1
     }
     /// The object's pose if one exists and is not held (`PickPlace-v1`), and the place pose.
     pub fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
-        match &self.task {
-            TaskState::PickPlace {
-                object,
-                place,
-                held,
-                ..
-            } => Some(((!held).then_some(*object), *place)),
-            _ => None,
-        }
+        self.task.object_and_place()
     }
     /// Whether the task's object is held (an unknown extra payload does not count).
     pub fn payload_held(&self) -> bool {
@@ -429,13 +352,6 @@ impl Env {
         let cfg = &sh.config;
         let r = &cfg.randomization;
         let rng = &mut self.task_rng;
-        let draw = |rng: &mut Rng, v: [f64; 2]| {
-            if v[0] < v[1] {
-                rng.uniform_in(v[0], v[1])
-            } else {
-                v[0]
-            }
-        };
         // Domain randomisation.
         let ms = draw(rng, r.mass_scale);
         let is = draw(rng, r.inertia_scale);
@@ -473,62 +389,7 @@ impl Env {
         };
 
         // Task: initial state and goals.
-        let center = cfg.limits.arena_center;
-        let (x0, task) = match cfg.task {
-            TaskKind::Reach | TaskKind::PickPlace => {
-                let p = [
-                    center[0] + rng.uniform_in(-0.5, 0.5),
-                    center[1] + rng.uniform_in(-0.5, 0.5),
-                    center[2] + rng.uniform_in(-0.3, 0.3),
-                ];
-                let psi = rng.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
-                let t1 = std::f64::consts::FRAC_PI_2 + rng.uniform_in(-0.5, 0.5);
-                let t2 = rng.uniform_in(-0.5, 0.5);
-                let x0 = State::at_rest(Vector3::from(p), psi, [t1, t2]);
-                let task = if cfg.task == TaskKind::Reach {
-                    let (goal, goal_zeta) = cfg.reach.goal.sample(&self.model, p, rng);
-                    TaskState::Reach {
-                        goal,
-                        goal_zeta,
-                        in_tol_since: None,
-                    }
-                } else {
-                    let pc = &cfg.pick_place;
-                    let (object, object_zeta) = pc.object.sample(&self.model, p, rng);
-                    let (place, place_zeta) = pc.place.sample(
-                        &self.model,
-                        [object_zeta[0], object_zeta[1], object_zeta[2]],
-                        rng,
-                    );
-                    let mass = draw(rng, pc.payload_kg);
-                    TaskState::PickPlace {
-                        object,
-                        object_zeta,
-                        place,
-                        place_zeta,
-                        mass,
-                        held: false,
-                        carrying: false,
-                        grasped_at: 0.0,
-                        placed: false,
-                        ref_closed: false,
-                        ref_in_tol_since: None,
-                    }
-                };
-                (x0, task)
-            }
-            TaskKind::Track => {
-                let s = &cfg.track.scenario;
-                (
-                    State::at_rest(
-                        Vector3::from(s.initial_position),
-                        s.initial_yaw,
-                        s.initial_joints,
-                    ),
-                    TaskState::Track { segment: 0 },
-                )
-            }
-        };
+        let (x0, task) = TaskState::reset(cfg, &self.model, rng);
         self.sim = Sim::new(
             self.model.clone(),
             SimConfig {
@@ -562,31 +423,12 @@ impl Env {
         self.task = task;
         let z0 = x0.q_paper();
         let zeta0 = [z0[0], z0[1], z0[2], z0[5], z0[6], z0[7]];
-        self.planner = match &self.task {
-            TaskState::Reach { goal_zeta, .. } => {
-                ZetaTrajectory::new(zeta0, *goal_zeta, 0.0, cfg.reach.reference_move_time)
-            }
-            TaskState::PickPlace { object_zeta, .. } => {
-                ZetaTrajectory::new(zeta0, *object_zeta, 0.0, cfg.pick_place.reference_move_time)
-            }
-            TaskState::Track { .. } => ZetaTrajectory::hold(zeta0),
-        };
+        self.planner = self.task.plan(cfg, zeta0);
         self.inner = ZetaTrajectory::hold(zeta0);
         self.setpoint = [f64::NAN; 6];
-        let mut seg_final = std::mem::take(&mut self.acc.seg_final);
-        seg_final.clear();
-        seg_final.resize(
-            if cfg.task == TaskKind::Track {
-                sh.track_zeta.len()
-            } else {
-                0
-            },
-            (0.0, 0.0, 0),
-        );
         let goal = self.goal();
         let ee = self.ee_true();
         self.acc = Accum {
-            seg_final,
             goal_pos: goal.pos.into(),
             approach: unit_or_zero(goal.pos - ee.pos).into(),
             ..Accum::default()
@@ -630,29 +472,11 @@ impl Env {
         q
     }
 
-    /// Track schedule at the current physics step: segment changes and payload events.
+    /// The task's schedule at the current physics step (`Track-v1`'s segments and payload).
     fn apply_schedule(&mut self) {
-        let sh = &self.shared;
-        if sh.config.task != TaskKind::Track {
-            return;
-        }
         let k = self.phys_step;
-        if let Some(i) = sh.track_seg_steps.iter().position(|&s| s == k) {
-            self.task = TaskState::Track { segment: i };
-            let t = k as f64 * sh.dt;
-            self.planner = ZetaTrajectory::new(
-                self.planner.end(),
-                sh.track_zeta[i],
-                t,
-                sh.config.track.scenario.segments[i].move_time,
-            );
-        }
-        let payload = if k == sh.track_pick_step {
-            Some(sh.config.track.scenario.payload_kg)
-        } else {
-            (k == sh.track_release_step).then_some(0.0)
-        };
-        if let Some(kg) = payload {
+        let schedule = self.shared.schedule.as_ref();
+        if let Some(kg) = self.task.after_physics_step(k, schedule, &mut self.planner) {
             self.set_task_payload(kg);
         }
     }
@@ -730,9 +554,7 @@ impl Env {
             let u = self.delayed(u);
             let applied_u = self.sim.applied_inputs(&u).to_array();
             self.accumulate_inputs(&applied_u);
-            if cfg.task == TaskKind::Track {
-                self.accumulate_track(t);
-            }
+            self.task.before_physics_step(cfg, t, &self.sim);
             let mut force = self.wind + self.gust;
             if wind_on {
                 let air = self.wind_mean + self.wind_gust - self.sim.state().vel_world();
@@ -777,95 +599,29 @@ impl Env {
         let mut termination = None;
         let ee = self.ee_true();
         let t = self.time();
-        match &mut self.task {
-            TaskState::Reach {
-                goal, in_tol_since, ..
-            } => {
-                let rc = &cfg.reach;
-                let (pe, oe) = (
-                    (ee.pos - goal.pos).norm(),
-                    rotation_angle(&ee.rot, &goal.rot),
-                );
-                if pe < rc.pos_tol && oe < rc.ori_tol {
-                    let since = *in_tol_since.get_or_insert(t - sh.spec.control_dt);
-                    if !self.success && t - since >= rc.hold_time - 1e-9 {
-                        self.success = true;
-                        terms.success = cfg.reward.success;
-                        if rc.terminate_on_success {
-                            termination = Some(Termination::Success);
-                        }
-                    }
-                } else {
-                    *in_tol_since = None;
-                }
-            }
-            TaskState::PickPlace {
-                object,
-                place,
-                place_zeta,
-                mass,
-                held,
-                carrying,
-                grasped_at,
-                placed,
-                ..
-            } => {
-                let pc = &cfg.pick_place;
-                let mut payload = None;
-                if !*held && !*placed && gripper_closed {
-                    let (pe, oe) = (
-                        (ee.pos - object.pos).norm(),
-                        rotation_angle(&ee.rot, &object.rot),
-                    );
-                    if pe < pc.grasp_pos_tol && oe < pc.grasp_ori_tol {
-                        *held = true;
-                        *grasped_at = t;
-                        payload = Some(*mass);
-                        terms.grasp = cfg.reward.grasp;
-                    }
-                } else if *held && !gripper_closed {
-                    let (pe, oe) = (
-                        (ee.pos - place.pos).norm(),
-                        rotation_angle(&ee.rot, &place.rot),
-                    );
-                    *held = false;
-                    payload = Some(0.0);
-                    if pe < pc.place_pos_tol && oe < pc.place_ori_tol {
-                        *placed = true;
-                        self.success = true;
-                        terms.success = cfg.reward.success;
-                        if pc.terminate_on_success {
-                            termination = Some(Termination::Success);
-                        }
-                    } else {
-                        *carrying = false;
-                        termination = Some(Termination::Dropped);
-                    }
-                }
-                // The goal moves on to the place pose `carry_delay` after the grasp.
-                if *held && !*carrying && t - *grasped_at >= pc.carry_delay - 1e-9 {
-                    *carrying = true;
-                    self.planner = ZetaTrajectory::from_state(
-                        &self.planner.eval(t),
-                        *place_zeta,
-                        t,
-                        pc.reference_move_time,
-                    );
-                }
-                if let Some(kg) = payload {
-                    self.set_task_payload(kg);
-                }
-            }
-            TaskState::Track { .. } => {}
+        let ev = self.task.after_step(StepCtx {
+            cfg,
+            t,
+            ee: &ee,
+            gripper_closed,
+            succeeded: self.success,
+            planner: &mut self.planner,
+        });
+        if ev.succeeded {
+            self.success = true;
+            terms.success = cfg.reward.success;
+        }
+        if ev.grasped {
+            terms.grasp = cfg.reward.grasp;
+        }
+        termination = termination.or(ev.termination);
+        if let Some(kg) = ev.payload {
+            self.set_task_payload(kg);
         }
         let goal = self.goal();
         let pos_err = (ee.pos - goal.pos).norm();
         let ori_err = rotation_angle(&ee.rot, &goal.rot);
-        let tol = match cfg.task {
-            TaskKind::Reach => (cfg.reach.pos_tol, cfg.reach.ori_tol),
-            TaskKind::PickPlace => (cfg.pick_place.place_pos_tol, cfg.pick_place.place_ori_tol),
-            TaskKind::Track => (cfg.track.pos_tol, cfg.track.ori_tol),
-        };
+        let tol = cfg.task.tolerance(cfg);
         if pos_err >= tol.0 || ori_err >= tol.1 {
             self.acc.last_violation = Some(t);
         }
@@ -902,8 +658,8 @@ impl Env {
             terms.crash = -cfg.reward.crash;
         }
         let truncated = termination.is_none() && self.steps >= sh.spec.max_steps;
-        if cfg.task == TaskKind::Track && truncated {
-            self.success = self.track_success();
+        if truncated && let Some(s) = self.task.success_at_time_limit(cfg) {
+            self.success = s;
         }
 
         // Reward.
@@ -969,46 +725,9 @@ impl Env {
         a.n_phys += 1;
     }
 
-    fn accumulate_track(&mut self, t: f64) {
-        let sh = &self.shared;
-        let TaskState::Track { segment } = self.task else {
-            return;
-        };
-        let segs = &sh.config.track.scenario.segments;
-        let end = segs
-            .get(segment + 1)
-            .map_or(sh.config.episode_seconds, |s| s.start);
-        if t >= end - 1.0 - 1e-9 {
-            let ee = self.ee_true();
-            let goal = segs[segment].target.to_pose();
-            let e = &mut self.acc.seg_final[segment];
-            e.0 += (ee.pos - goal.pos).norm();
-            e.1 += rotation_angle(&ee.rot, &goal.rot);
-            e.2 += 1;
-        }
-    }
-
-    /// Track: mean error over every segment's last second within the tolerances.
-    fn track_success(&self) -> bool {
-        let c = &self.shared.config.track;
-        self.acc.seg_final.iter().all(|(p, o, n)| {
-            *n > 0 && p / f64::from(*n) < c.pos_tol && o / f64::from(*n) < c.ori_tol
-        })
-    }
-
     /// Per-segment mean final errors of `Track-v1` so far (m, rad).
     pub fn track_final_errors(&self) -> Vec<(f64, f64)> {
-        self.acc
-            .seg_final
-            .iter()
-            .map(|(p, o, n)| {
-                if *n > 0 {
-                    (p / f64::from(*n), o / f64::from(*n))
-                } else {
-                    (f64::NAN, f64::NAN)
-                }
-            })
-            .collect()
+        self.task.segment_final_errors()
     }
 
     fn episode_stats(&self, pos_err: f64, ori_err: f64) -> EpisodeStats {

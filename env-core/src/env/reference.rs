@@ -7,9 +7,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::Env;
-use super::TaskState;
 use super::config::{ActionMode, MAX_ACT};
-use crate::kinematics::{fk, rotation_angle};
+use crate::kinematics::fk;
 
 /// What the reference policy's work costs per agent step ([`Env::reference_cost`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -157,57 +156,20 @@ impl Env {
             }
         }
         if cfg.task.has_gripper() {
-            a[6] = self.reference_gripper();
+            a[6] = self.task.reference_gripper();
         }
         self.ref_action = a;
     }
 
-    /// PickPlace reference grasp/release decision from the measured end-effector pose,
-    /// updated at every step boundary (so it does not depend on whether anyone asks).
+    /// The task's reference gripper decision from the measured end-effector pose, updated
+    /// at every step boundary (so it does not depend on whether anyone asks).
     pub(super) fn update_reference_gripper(&mut self) {
+        if !self.shared.config.task.has_gripper() {
+            return;
+        }
         let sh = self.shared.clone();
-        let pc = &sh.config.pick_place;
-        let t = self.time();
         let ee = fk(&sh.model, &self.q_obs);
-        let TaskState::PickPlace {
-            object,
-            place,
-            held,
-            placed,
-            ref_closed,
-            ref_in_tol_since,
-            ..
-        } = &mut self.task
-        else {
-            return;
-        };
-        if *placed {
-            *ref_closed = false;
-            return;
-        }
-        let (target, pos_tol, ori_tol) = if *held {
-            (place, pc.place_pos_tol, pc.place_ori_tol)
-        } else {
-            (object, pc.grasp_pos_tol, pc.grasp_ori_tol)
-        };
-        let within = (ee.pos - target.pos).norm() < 0.75 * pos_tol
-            && rotation_angle(&ee.rot, &target.rot) < 0.75 * ori_tol;
-        if within {
-            let since = *ref_in_tol_since.get_or_insert(t);
-            if t - since >= pc.reference_settle_time - 1e-9 {
-                *ref_closed = !*held;
-            }
-        } else {
-            *ref_in_tol_since = None;
-        }
-    }
-
-    pub(super) fn reference_gripper(&self) -> f64 {
-        match &self.task {
-            TaskState::PickPlace {
-                ref_closed: true, ..
-            } => 1.0,
-            _ => -1.0,
-        }
+        let t = self.time();
+        self.task.update_reference_gripper(&sh.config, t, &ee);
     }
 }

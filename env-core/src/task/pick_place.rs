@@ -6,7 +6,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::GoalSampling;
+use super::{GoalSampling, StepCtx, StepEvents, Task, draw, hover_start};
+use crate::control::ZetaTrajectory;
+use crate::dynamics::State;
+use crate::env::{EnvConfig, Termination};
+use crate::kinematics::{Pose, rotation_angle};
+use crate::model::Model;
+use crate::rng::Rng;
+use crate::scenario::Schedule;
 
 /// Settings of `PickPlace-v1`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,5 +74,145 @@ impl Default for PickPlaceConfig {
             terminate_on_success: true,
             carry_delay: 0.0,
         }
+    }
+}
+
+/// An episode of `PickPlace-v1`.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PickPlace {
+    object: Pose,
+    object_zeta: [f64; 6],
+    place: Pose,
+    place_zeta: [f64; 6],
+    /// The object's mass (kg).
+    mass: f64,
+    held: bool,
+    /// The goal has moved on to the place pose (`carry_delay` after the grasp).
+    carrying: bool,
+    grasped_at: f64,
+    placed: bool,
+    /// The reference's gripper decision, and since when its error has been small enough.
+    ref_closed: bool,
+    ref_in_tol_since: Option<f64>,
+}
+
+impl Task for PickPlace {
+    fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+        let (p, x0) = hover_start(cfg, rng);
+        let pc = &cfg.pick_place;
+        let (object, object_zeta) = pc.object.sample(model, p, rng);
+        let (place, place_zeta) =
+            pc.place
+                .sample(model, [object_zeta[0], object_zeta[1], object_zeta[2]], rng);
+        let mass = draw(rng, pc.payload_kg);
+        (
+            x0,
+            Self {
+                object,
+                object_zeta,
+                place,
+                place_zeta,
+                mass,
+                held: false,
+                carrying: false,
+                grasped_at: 0.0,
+                placed: false,
+                ref_closed: false,
+                ref_in_tol_since: None,
+            },
+        )
+    }
+
+    fn plan(&self, cfg: &EnvConfig, zeta0: [f64; 6]) -> ZetaTrajectory {
+        ZetaTrajectory::new(
+            zeta0,
+            self.object_zeta,
+            0.0,
+            cfg.pick_place.reference_move_time,
+        )
+    }
+
+    fn goal(&self, _schedule: Option<&Schedule>) -> (Pose, [f64; 6]) {
+        if self.carrying || self.placed {
+            (self.place, self.place_zeta)
+        } else {
+            (self.object, self.object_zeta)
+        }
+    }
+
+    fn after_step(&mut self, ctx: StepCtx<'_>) -> StepEvents {
+        let pc = &ctx.cfg.pick_place;
+        let (ee, t) = (ctx.ee, ctx.t);
+        let mut ev = StepEvents::default();
+        if !self.held && !self.placed && ctx.gripper_closed {
+            let pe = (ee.pos - self.object.pos).norm();
+            let oe = rotation_angle(&ee.rot, &self.object.rot);
+            if pe < pc.grasp_pos_tol && oe < pc.grasp_ori_tol {
+                self.held = true;
+                self.grasped_at = t;
+                ev.payload = Some(self.mass);
+                ev.grasped = true;
+            }
+        } else if self.held && !ctx.gripper_closed {
+            let pe = (ee.pos - self.place.pos).norm();
+            let oe = rotation_angle(&ee.rot, &self.place.rot);
+            self.held = false;
+            ev.payload = Some(0.0);
+            if pe < pc.place_pos_tol && oe < pc.place_ori_tol {
+                self.placed = true;
+                ev.succeeded = true;
+                if pc.terminate_on_success {
+                    ev.termination = Some(Termination::Success);
+                }
+            } else {
+                self.carrying = false;
+                ev.termination = Some(Termination::Dropped);
+            }
+        }
+        // The goal moves on to the place pose `carry_delay` after the grasp.
+        if self.held && !self.carrying && t - self.grasped_at >= pc.carry_delay - 1e-9 {
+            self.carrying = true;
+            *ctx.planner = ZetaTrajectory::from_state(
+                &ctx.planner.eval(t),
+                self.place_zeta,
+                t,
+                pc.reference_move_time,
+            );
+        }
+        ev
+    }
+
+    /// Closes (or opens) after the measured error has stayed within 75 % of the grasp (place)
+    /// tolerances for `reference_settle_time`; updated at every step boundary, so it does
+    /// not depend on whether anyone asks.
+    fn update_reference_gripper(&mut self, cfg: &EnvConfig, t: f64, ee: &Pose) {
+        let pc = &cfg.pick_place;
+        if self.placed {
+            self.ref_closed = false;
+            return;
+        }
+        let (target, pos_tol, ori_tol) = if self.held {
+            (&self.place, pc.place_pos_tol, pc.place_ori_tol)
+        } else {
+            (&self.object, pc.grasp_pos_tol, pc.grasp_ori_tol)
+        };
+        let within = (ee.pos - target.pos).norm() < 0.75 * pos_tol
+            && rotation_angle(&ee.rot, &target.rot) < 0.75 * ori_tol;
+        if within {
+            let since = *self.ref_in_tol_since.get_or_insert(t);
+            if t - since >= pc.reference_settle_time - 1e-9 {
+                self.ref_closed = !self.held;
+            }
+        } else {
+            self.ref_in_tol_since = None;
+        }
+    }
+
+    fn reference_gripper(&self) -> f64 {
+        if self.ref_closed { 1.0 } else { -1.0 }
+    }
+
+    fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
+        Some(((!self.held).then_some(self.object), self.place))
     }
 }

@@ -4,7 +4,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::GoalSampling;
+use super::{GoalSampling, StepCtx, StepEvents, Task, hover_start};
+use crate::control::ZetaTrajectory;
+use crate::dynamics::State;
+use crate::env::{EnvConfig, Termination};
+use crate::kinematics::{Pose, rotation_angle};
+use crate::model::Model;
+use crate::rng::Rng;
+use crate::scenario::Schedule;
 
 /// Settings of `Reach-v1`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,5 +46,58 @@ impl Default for ReachConfig {
             terminate_on_success: true,
             reference_move_time: 3.0,
         }
+    }
+}
+
+/// An episode of `Reach-v1`.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Reach {
+    goal: Pose,
+    goal_zeta: [f64; 6],
+    /// Since when the error has been within the tolerances (s).
+    in_tol_since: Option<f64>,
+}
+
+impl Task for Reach {
+    fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+        let (p, x0) = hover_start(cfg, rng);
+        let (goal, goal_zeta) = cfg.reach.goal.sample(model, p, rng);
+        (
+            x0,
+            Self {
+                goal,
+                goal_zeta,
+                in_tol_since: None,
+            },
+        )
+    }
+
+    fn plan(&self, cfg: &EnvConfig, zeta0: [f64; 6]) -> ZetaTrajectory {
+        ZetaTrajectory::new(zeta0, self.goal_zeta, 0.0, cfg.reach.reference_move_time)
+    }
+
+    fn goal(&self, _schedule: Option<&Schedule>) -> (Pose, [f64; 6]) {
+        (self.goal, self.goal_zeta)
+    }
+
+    fn after_step(&mut self, ctx: StepCtx<'_>) -> StepEvents {
+        let rc = &ctx.cfg.reach;
+        let mut ev = StepEvents::default();
+        let pe = (ctx.ee.pos - self.goal.pos).norm();
+        let oe = rotation_angle(&ctx.ee.rot, &self.goal.rot);
+        if pe < rc.pos_tol && oe < rc.ori_tol {
+            let since = *self
+                .in_tol_since
+                .get_or_insert(ctx.t - ctx.cfg.control_dt());
+            if !ctx.succeeded && ctx.t - since >= rc.hold_time - 1e-9 {
+                ev.succeeded = true;
+                if rc.terminate_on_success {
+                    ev.termination = Some(Termination::Success);
+                }
+            }
+        } else {
+            self.in_tol_since = None;
+        }
+        ev
     }
 }
