@@ -443,6 +443,16 @@ pub(crate) fn paper_order_velocities(zeta: &[f64; 6], sigma: &[DobChannel; 2]) -
     ]
 }
 
+/// Body torques `n_b = E(φ, θ)⁻ᵀ τ_η` of the generalised Euler torques `τ_η = [τ_φ, τ_θ, τ_ψ]`,
+/// where `ω_b = E η̇` maps the Z-Y-X Euler rates to the body rates: the same power,
+/// `n_b · ω_b = τ_η · η̇`.
+pub fn body_torque(phi: f64, theta: f64, tau_euler: &Vector3<f64>) -> Vector3<f64> {
+    let (sp, cp) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
+    e.transpose().lu().solve(tau_euler).unwrap_or(*tau_euler)
+}
+
 /// The σ stages shared by the ζ controllers (DOB and FMRLC): eq. (17) σ references from
 /// `τ_ζ`, the σ DOB loop (gains `kp_sigma`, `kd_sigma` and the σ channels), thrust and body
 /// torques, the mixer and the joint-torque limits. `qdd_des_zeta` is left zero.
@@ -488,9 +498,11 @@ pub fn sigma_loop_and_mix(
     let (sp, cp) = phi.sin_cos();
     let (st, ct) = theta.sin_cos();
     let thrust = tau_zeta[2] / (cp * ct).max(0.2);
-    let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
-    let tau_euler = Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]);
-    let n_b = e.transpose().lu().solve(&tau_euler).unwrap_or(tau_euler);
+    let n_b = body_torque(
+        phi,
+        theta,
+        &Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]),
+    );
     let mixed = mix(model, thrust, &n_b);
     let lim = model.config.joints.torque_limit;
     let joint = [tau_zeta[4], tau_zeta[5]].map(|t| {
@@ -515,5 +527,123 @@ pub fn sigma_loop_and_mix(
             tau_zeta[5].abs() > lim || !tau_zeta[5].is_finite(),
         ],
         tilt_limited,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::rot_zyx;
+    use crate::rng::Rng;
+
+    #[test]
+    fn the_velocity_filter_is_exact_on_steps_and_unbiased_on_ramps() {
+        let (gv, dt) = (20.0, 1e-3);
+        // A unit step: the filtered signal follows 1 − e^(−g_v t) exactly (ZOH input).
+        let mut ch = DobChannel::new(1.0, 1.0, gv, 0.0, 0.0);
+        let mut filtered = 0.0;
+        for k in 1..=200 {
+            filtered += ch.estimate_velocity(1.0, dt) * dt;
+            let want = 1.0 - (-gv * f64::from(k) * dt).exp();
+            assert!(
+                (filtered - want).abs() < 1e-12,
+                "step {k}: {filtered} vs {want}"
+            );
+        }
+        // A ramp of slope 0.7: the estimate converges to 0.7 with no lag bias.
+        let mut ch = DobChannel::new(1.0, 1.0, gv, 0.3, 0.0);
+        let mut v = 0.0;
+        for k in 1..=2000 {
+            v = ch.estimate_velocity(0.3 + 0.7 * f64::from(k) * dt, dt);
+        }
+        assert!((v - 0.7).abs() < 1e-9, "{v}");
+    }
+
+    /// Eq. (21) in closed form, `τ̂ = g·M_n·(q̇_des − q̇̂)`, is eq. (16), `τ̂ = (g/s)(τ_des − M_n q̈)`:
+    /// the estimate moves by the integral of `g·(τ_des − M_n·q̈̂)`.
+    #[test]
+    fn the_disturbance_estimate_integrates_eq_16() {
+        let (mn, g, gv, dt) = (1.3, 3.0, 20.0, 1e-3);
+        let tau0 = 12.7;
+        let mut ch = DobChannel::new(mn, g, gv, 0.0, tau0);
+        assert!((ch.disturbance() - tau0).abs() < 1e-12);
+        let mut rng = Rng::new(3, 1);
+        let (mut integral, mut v_prev, mut q) = (0.0, 0.0, 0.0);
+        for _ in 0..3000 {
+            q += rng.uniform_in(-1e-3, 2e-3);
+            let v = ch.estimate_velocity(q, dt);
+            // τ̂ at this call, then the integrator advances with the demanded acceleration.
+            let before = ch.disturbance();
+            let qdd_des = rng.uniform_in(-2.0, 2.0);
+            let (tau, tau_des, tau_dis) = ch.inner(qdd_des, dt);
+            assert_eq!(tau_dis.to_bits(), before.to_bits());
+            assert!((tau - tau_des - tau_dis).abs() < 1e-12);
+            integral -= g * mn * (v - v_prev); // −g M_n ∫ q̈̂ dt
+            v_prev = v;
+            let expect = tau0 + integral;
+            assert!((tau_dis - expect).abs() < 1e-9, "{tau_dis} vs {expect}");
+            integral += g * tau_des * dt; // + g ∫ τ_des dt (after this call)
+        }
+    }
+
+    /// Eq. (17) is the small-angle inverse of the thrust direction: tilting to σ_ref makes
+    /// the thrust `F_Z / (cos φ cos θ)` push with (F_X, F_Y) horizontally, for any yaw.
+    #[test]
+    fn eq_17_tilts_the_thrust_towards_the_demanded_force() {
+        let gains = DobGains::tuned();
+        let model = Model::qms();
+        let mut rng = Rng::new(5, 5);
+        for _ in 0..100 {
+            let psi = rng.uniform_in(-3.1, 3.1);
+            let (fx, fy, fz) = (rng.uniform_in(-0.3, 0.3), rng.uniform_in(-0.3, 0.3), 11.8);
+            let mut q = [0.0; 8];
+            q[5] = psi;
+            let mut sigma = sigma_channels(&gains, &q, &[0.0; 8]);
+            let out = sigma_loop_and_mix(
+                &gains,
+                &mut sigma,
+                &model,
+                &q,
+                &[fx, fy, fz, 0.0, 0.0, 0.0],
+                1e-3,
+            );
+            let [theta, phi] = out.sigma_ref;
+            let thrust_dir = rot_zyx(phi, theta, psi) * Vector3::z();
+            let f = thrust_dir * fz / (phi.cos() * theta.cos());
+            // Second order in the tilt (≤ 0.026 rad here): within 0.1 % of |F_Z|.
+            assert!(
+                (f.x - fx).abs() < 1e-3 * fz && (f.y - fy).abs() < 1e-3 * fz,
+                "{f:?} vs ({fx}, {fy}) at ψ = {psi}"
+            );
+        }
+    }
+
+    /// The body torques carry the power of the generalised Euler torques.
+    #[test]
+    fn body_torques_conserve_the_euler_torques_power() {
+        let mut rng = Rng::new(8, 2);
+        for _ in 0..200 {
+            let (phi, theta) = (rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.2, 1.2));
+            let tau = Vector3::new(
+                rng.uniform_in(-1.0, 1.0),
+                rng.uniform_in(-1.0, 1.0),
+                rng.uniform_in(-1.0, 1.0),
+            );
+            let eta_dot = Vector3::new(
+                rng.uniform_in(-2.0, 2.0),
+                rng.uniform_in(-2.0, 2.0),
+                rng.uniform_in(-2.0, 2.0),
+            );
+            // ω_b of Z-Y-X Euler rates, written out.
+            let (sp, cp) = phi.sin_cos();
+            let (st, ct) = theta.sin_cos();
+            let omega = Vector3::new(
+                eta_dot.x - eta_dot.z * st,
+                eta_dot.y * cp + eta_dot.z * sp * ct,
+                -eta_dot.y * sp + eta_dot.z * cp * ct,
+            );
+            let n_b = body_torque(phi, theta, &tau);
+            assert!((n_b.dot(&omega) - tau.dot(&eta_dot)).abs() < 1e-12);
+        }
     }
 }
