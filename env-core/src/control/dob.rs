@@ -495,9 +495,7 @@ pub fn sigma_loop_and_mix(
     }
     // Thrust and body torques.
     let (phi, theta) = (q_meas[3], q_meas[4]);
-    let (sp, cp) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
-    let thrust = tau_zeta[2] / (cp * ct).max(0.2);
+    let thrust = tau_zeta[2] / (phi.cos() * theta.cos()).max(0.2);
     let n_b = body_torque(
         phi,
         theta,
