@@ -1,11 +1,14 @@
 //! A million env steps of random and adversarial actions across tasks and modes: no panic,
-//! no non-finite observation, reward or reference action; NaN/inf are rejected, huge values
-//! clipped.
+//! every observation inside the observation space (so finite, and huge actions clipped in
+//! `prev_*`), finite rewards, reference actions in [−1, 1], episodes ending for every failure
+//! reason; NaN/inf are rejected and change nothing.
 
 #![allow(clippy::unwrap_used)]
 
 use quadmanip_core::batch::{AutoReset, Batch};
-use quadmanip_core::env::{ActionMode, EnvConfig};
+use std::collections::BTreeMap;
+
+use quadmanip_core::env::{ActionMode, EnvConfig, Termination};
 use quadmanip_core::rng::Rng;
 use quadmanip_core::task::TaskKind;
 
@@ -28,8 +31,7 @@ fn adversarial(rng: &mut Rng, n: usize, kind: u64) -> Vec<f32> {
 }
 
 #[test]
-fn a_million_adversarial_steps_stay_finite() {
-    let mut total = 0usize;
+fn a_million_adversarial_steps_stay_inside_the_spaces() {
     let mut rng = Rng::new(1, 1);
     let combos: Vec<(TaskKind, ActionMode)> = TaskKind::ALL
         .iter()
@@ -37,6 +39,7 @@ fn a_million_adversarial_steps_stay_finite() {
         .collect();
     let n = 64;
     let steps_per_combo = 1_000_000usize.div_ceil(n * combos.len());
+    let mut ends: BTreeMap<&str, usize> = BTreeMap::new();
     for (c, (task, mode)) in combos.iter().enumerate() {
         let mut b = Batch::new(
             EnvConfig::new(*task, *mode),
@@ -46,6 +49,12 @@ fn a_million_adversarial_steps_stay_finite() {
             None,
         )
         .unwrap();
+        let (low, high, names) = (
+            b.spec().obs_low.clone(),
+            b.spec().obs_high.clone(),
+            b.spec().obs_names.clone(),
+        );
+        let od = low.len();
         let len = b.reference_actions().len();
         for k in 0..steps_per_combo {
             let mut a = adversarial(&mut rng, len, (k as u64) % 5);
@@ -59,11 +68,16 @@ fn a_million_adversarial_steps_stay_finite() {
                 continue;
             }
             b.step(&a).unwrap();
-            total += n;
-            assert!(
-                b.observations().iter().all(|v| v.is_finite()),
-                "{task} {mode}: non-finite obs"
-            );
+            for (j, v) in b.observations().iter().enumerate() {
+                let e = j % od;
+                assert!(
+                    low[e] <= *v && *v <= high[e],
+                    "{task} {mode}: {} = {v} outside [{}, {}]",
+                    names[e],
+                    low[e],
+                    high[e]
+                );
+            }
             assert!(
                 b.rewards().iter().all(|v| v.is_finite()),
                 "{task} {mode}: non-finite reward"
@@ -73,7 +87,19 @@ fn a_million_adversarial_steps_stay_finite() {
                     .iter()
                     .all(|v| v.is_finite() && v.abs() <= 1.0)
             );
+            for i in 0..n {
+                if let Some(t) = b.info(i).unwrap().termination {
+                    *ends.entry(t.name()).or_default() += 1;
+                }
+            }
         }
     }
-    assert!(total >= 990_000, "{total}");
+    // Random thrusts end episodes in every way the vehicle can fail.
+    for t in [
+        Termination::Crash,
+        Termination::Tilt,
+        Termination::OutOfBounds,
+    ] {
+        assert!(ends.get(t.name()).copied().unwrap_or(0) > 10, "{ends:?}");
+    }
 }

@@ -303,9 +303,12 @@ fn domain_randomisation_changes_episodes_deterministically() {
         "motor_time_constant": [0.01, 0.02], "wind_force": [0.0, 0.5], "gust_std": 0.1,
         "noise_scale": [0.5, 1.5], "latency_steps": [0, 2]},
         "noise": {"enabled": true, "mean": 0.0, "std": 0.002}});
-    let run = || {
-        let cfg = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Setpoint, &ov).unwrap();
+    let run = |ov: &serde_json::Value| {
+        let cfg = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Setpoint, ov).unwrap();
         let mut b = Batch::new(cfg, 8, 4, AutoReset::SameStep, None).unwrap();
+        let masses: Vec<f64> = (0..8)
+            .map(|i| b.env(i).unwrap().sim().model().config.body.mass)
+            .collect();
         let mut succ = 0;
         for _ in 0..600 {
             let a = b.reference_actions().to_vec();
@@ -314,12 +317,20 @@ fn domain_randomisation_changes_episodes_deterministically() {
                 succ += usize::from(b.info(i).unwrap().episode.is_some_and(|e| e.success));
             }
         }
-        (succ, b.observations().to_vec())
+        (succ, b.observations().to_vec(), masses)
     };
-    let (s1, o1) = run();
-    let (s2, o2) = run();
+    let (s1, o1, m1) = run(&ov);
+    let (s2, o2, m2) = run(&ov);
     assert_eq!(o1, o2);
-    assert_eq!(s1, s2);
+    assert_eq!((s1, &m1), (s2, &m2));
+    // It does change the episodes: every env's vehicle mass is drawn within ±20 %, and the
+    // rollout differs from the same seed without randomisation.
+    assert!(m1.iter().all(|m| (0.8..=1.2).contains(m)), "{m1:?}");
+    assert!(m1.windows(2).all(|w| w[0] != w[1]), "{m1:?}");
+    let plain = serde_json::json!({"noise": {"enabled": true, "mean": 0.0, "std": 0.002}});
+    let (_, o3, m3) = run(&plain);
+    assert!(m3.iter().all(|m| *m == 1.0));
+    assert_ne!(o1, o3);
     assert!(
         s1 >= 6,
         "reference should still mostly succeed under randomisation: {s1}"
