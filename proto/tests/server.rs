@@ -363,27 +363,54 @@ async fn fuzzed_requests_never_crash_the_server() {
         .into_inner()
         .session_id;
     let mut rng = Rng::new(99, 1);
+    let mut accepted = 0usize;
     for k in 0..400 {
         let len = (rng.next_u64() % 120) as usize;
         let bytes: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
-        // Arbitrary bytes as a Tensor, or a tensor with a random shape and dtype.
-        let t = Tensor::decode(bytes.as_slice()).unwrap_or_else(|_| Tensor {
-            dtype: ["float32", "float64", "", "bool"][k % 4].into(),
-            shape: (0..(rng.next_u64() % 4))
-                .map(|_| rng.next_u64() % 16)
-                .collect(),
-            data: bytes,
-        });
+        // Arbitrary bytes as a Tensor, or a tensor with a random shape and dtype, and every
+        // eighth a well-formed [2, 6] one whose values may hold a non-finite one.
+        let well_formed: Vec<f32> = (0..12)
+            .map(|_| match rng.next_u64() % 16 {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                _ => rng.uniform_in(-3.0, 3.0) as f32,
+            })
+            .collect();
+        let t = if k % 8 == 7 {
+            f32_tensor(&[2, 6], &well_formed)
+        } else {
+            Tensor::decode(bytes.as_slice()).unwrap_or_else(|_| Tensor {
+                dtype: ["float32", "float64", "", "bool"][k % 4].into(),
+                shape: (0..(rng.next_u64() % 4))
+                    .map(|_| rng.next_u64() % 16)
+                    .collect(),
+                data: bytes,
+            })
+        };
+        // Exactly a float32 [2, 6] tensor of 48 bytes of finite values may step.
+        let valid = t.dtype == "float32"
+            && t.shape == [2, 6]
+            && t.data.len() == 48
+            && t.data
+                .chunks_exact(4)
+                .all(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite());
+        accepted += usize::from(valid);
         let r = c
             .step(StepRequest {
                 session_id: id.clone(),
                 actions: Some(t),
             })
             .await;
-        if let Err(e) = r {
-            assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+        match r {
+            Ok(_) => assert!(valid, "request {k} stepped with an invalid tensor"),
+            Err(e) => {
+                assert!(!valid, "request {k}: a valid tensor was refused: {e:?}");
+                assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+            }
         }
     }
+    // The fuzz reaches both sides, and the server still serves.
+    assert!(accepted > 0 && accepted < 400, "{accepted} accepted");
     c.ping(Empty {}).await.unwrap();
     srv.stop().await;
 }
@@ -393,9 +420,31 @@ proptest! {
     #[test]
     fn decoding_arbitrary_bytes_never_panics(bytes in prop::collection::vec(any::<u8>(), 0..256)) {
         if let Ok(req) = StepRequest::decode(bytes.as_slice()) {
-            let _ = decode_f32(req.actions.as_ref(), "actions", &[2, 6]);
+            let t = req.actions.as_ref();
+            let ok = t.is_some_and(|t| t.dtype == "float32" && t.shape == [2, 6] && t.data.len() == 48);
+            match decode_f32(t, "actions", &[2, 6]) {
+                // Accepted exactly when well-formed, and then the values are the bytes'.
+                Ok(v) => {
+                    prop_assert!(ok);
+                    let data = &t.unwrap().data;
+                    for (x, b) in v.iter().zip(data.chunks_exact(4)) {
+                        prop_assert_eq!(x.to_bits(), u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+                    }
+                }
+                Err(e) => {
+                    prop_assert!(!ok);
+                    prop_assert_eq!(e.code(), Code::InvalidArgument);
+                    prop_assert!(e.message().starts_with("actions"), "{}", e.message());
+                }
+            }
         }
-        let _ = CreateSessionRequest::decode(bytes.as_slice());
-        let _ = ResetRequest::decode(bytes.as_slice());
+        // The other requests decode or fail without panicking; a decoded one re-encodes to
+        // a message that decodes to itself.
+        if let Ok(r) = CreateSessionRequest::decode(bytes.as_slice()) {
+            prop_assert_eq!(CreateSessionRequest::decode(r.encode_to_vec().as_slice()).unwrap(), r);
+        }
+        if let Ok(r) = ResetRequest::decode(bytes.as_slice()) {
+            prop_assert_eq!(ResetRequest::decode(r.encode_to_vec().as_slice()).unwrap(), r);
+        }
     }
 }
