@@ -158,9 +158,22 @@ def test_reference_policy_predict_matches_env_reference():
     for _ in range(400):
         act, state = policy.predict(obs, deterministic=True)
         assert state is None and act.shape == (4, 6)
+        # It is the env's reference action for this very observation, bit for bit.
+        assert act.tobytes() == venv.unwrapped.reference_actions().tobytes()
         obs, r, term, trunc, info = venv.step(act)
         successes += int((term & info["is_success"]).sum())
     assert successes >= 4
+    # An observation that is not the env's current one cannot be answered for.
+    with pytest.raises(ValueError, match="current observation"):
+        policy.predict(obs + 0.5)
+    with pytest.raises(ValueError, match="expected 4 observations"):
+        policy.predict(obs[:2])
+    # A single env: its one observation, through Gymnasium's wrappers.
+    env = gym.make("quadmanip/Reach-v1", action_mode="dob")
+    single = quadmanip.DOBPolicy(env)
+    o, _ = env.reset(seed=1)
+    a, _ = single.predict(o)
+    assert a.shape == (6,) and a.tobytes() == env.unwrapped._native.reference_actions()[0].tobytes()
 
 
 def test_render_frames():

@@ -1,5 +1,5 @@
 """Stable-Baselines3: the native VecEnv's same-step semantics, wrappers, SubprocVecEnv after
-fork, and a PPO smoke run."""
+fork, and PPO and SAC training on it (deterministic for a seed)."""
 
 import multiprocessing as mp
 
@@ -68,11 +68,13 @@ def test_under_vecnormalize_and_vecmonitor():
     policy = quadmanip.DOBPolicy(venv)
     episodes = 0
     for _ in range(25):
-        act, _ = policy.predict(obs)
+        act, _ = policy.predict(obs)  # the normalised observation is recognised as current
         obs, rew, dones, infos = venv.step(act)
         episodes += sum("episode" in i for i in infos)
     assert episodes == 8  # two 10-step episodes per env, counted by VecMonitor
     assert np.isfinite(obs).all()
+    with pytest.raises(ValueError, match="current observation"):
+        policy.predict(venv.get_original_obs())  # the raw one is not what the agent sees
 
 
 def _subproc_env(i):
@@ -109,14 +111,38 @@ def test_subproc_vec_env_after_fork_does_not_deadlock():
     venv.close()
 
 
-def test_ppo_smoke_trains_on_the_native_vecenv():
+def _train(algo, steps: int, **kw):
     import torch
-    from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    venv = VecMonitor(make_vec_env("Reach-v1", num_envs=8, action_mode="dob", seed=0))
-    model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=2, seed=0, device="cpu", verbose=0)
-    model.learn(total_timesteps=3072)
+    venv = VecMonitor(make_vec_env("Reach-v1", num_envs=8, action_mode="dob", seed=0, episode_seconds=1.0))
+    model = algo("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **kw)
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(total_timesteps=steps)
+    after = [p.detach().clone() for p in model.policy.parameters()]
+    return model, venv, before, after
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_sb3_trains_deterministically_on_the_native_vecenv(algo):
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    cls, kw, steps = {
+        "ppo": (PPO, {"n_steps": 128, "batch_size": 256, "n_epochs": 2}, 3072),
+        "sac": (SAC, {"learning_starts": 200, "batch_size": 64, "train_freq": 8, "gradient_steps": 2}, 1200),
+    }[algo]
+    model, venv, before, after = _train(cls, steps, **kw)
+    assert model.num_timesteps >= steps
+    # The learner saw whole episodes (50 steps each) and changed its policy.
+    assert len(model.ep_info_buffer) >= 8
+    assert all(e["l"] == 50 and np.isfinite(e["r"]) for e in model.ep_info_buffer)
+    assert any(not torch.equal(a, b) for a, b in zip(before, after))
+    if algo == "sac":
+        assert model.replay_buffer.size() * 8 >= steps - 8
     obs = venv.reset()
     act, _ = model.predict(obs, deterministic=True)
-    assert act.shape == (8, 6) and np.isfinite(act).all()
+    assert act.shape == (8, 6) and np.isfinite(act).all() and np.abs(act).max() <= 1.0
+    # The same seed trains the same network, bit for bit.
+    _, _, _, again = _train(cls, steps, **kw)
+    assert all(torch.equal(a, b) for a, b in zip(after, again))
