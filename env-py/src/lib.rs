@@ -688,6 +688,15 @@ fn task_ids() -> Vec<&'static str> {
     TaskKind::ALL.iter().map(|t| t.id()).collect()
 }
 
+/// The observation entries before the previous action: `(name, meaning and unit)`.
+#[pyfunction]
+fn observation_layout() -> Vec<(&'static str, &'static str)> {
+    quadmanip_core::env::OBS_LAYOUT
+        .iter()
+        .map(|e| (e.name, e.doc))
+        .collect()
+}
+
 /// Names of the columns of `VecEnv.episode_stats()`.
 #[pyfunction]
 fn episode_fields() -> Vec<&'static str> {
@@ -796,6 +805,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;
     m.add_function(wrap_pyfunction!(action_modes, m)?)?;
     m.add_function(wrap_pyfunction!(episode_fields, m)?)?;
+    m.add_function(wrap_pyfunction!(observation_layout, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(paper_scenario, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

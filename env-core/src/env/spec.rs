@@ -98,8 +98,18 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
         ARENA_X,
         |m| m.q[0] - m.center[0],
     ),
-    e("Y", "", ARENA_Y, |m| m.q[1] - m.center[1]),
-    e("Z", "", ARENA_Z, |m| m.q[2] - m.center[2]),
+    e(
+        "Y",
+        "measured body position − arena centre (m)",
+        ARENA_Y,
+        |m| m.q[1] - m.center[1],
+    ),
+    e(
+        "Z",
+        "measured body position − arena centre (m)",
+        ARENA_Z,
+        |m| m.q[2] - m.center[2],
+    ),
     e("phi", "measured roll (rad)", |_| PI + 0.1, |m| m.q[3]),
     e(
         "theta",
@@ -119,21 +129,36 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
         |_| 2.0 * PI,
         |m| m.q[6],
     ),
-    e("theta2", "", |_| 2.0 * PI, |m| m.q[7]),
+    e(
+        "theta2",
+        "measured joint angles (rad)",
+        |_| 2.0 * PI,
+        |m| m.q[7],
+    ),
     e("vX", "velocity estimates, world frame (m/s)", SPEED, |m| {
         m.v[0]
     }),
-    e("vY", "", SPEED, |m| m.v[1]),
-    e("vZ", "", SPEED, |m| m.v[2]),
+    e("vY", "velocity estimates, world frame (m/s)", SPEED, |m| {
+        m.v[1]
+    }),
+    e("vZ", "velocity estimates, world frame (m/s)", SPEED, |m| {
+        m.v[2]
+    }),
     e("dphi", "Euler-rate estimates (rad/s)", EULER_RATE, |m| {
         m.v[3]
     }),
-    e("dtheta", "", EULER_RATE, |m| m.v[4]),
-    e("dpsi", "", EULER_RATE, |m| m.v[5]),
+    e("dtheta", "Euler-rate estimates (rad/s)", EULER_RATE, |m| {
+        m.v[4]
+    }),
+    e("dpsi", "Euler-rate estimates (rad/s)", EULER_RATE, |m| {
+        m.v[5]
+    }),
     e("dtheta1", "joint-rate estimates (rad/s)", JOINT_RATE, |m| {
         m.v[6]
     }),
-    e("dtheta2", "", JOINT_RATE, |m| m.v[7]),
+    e("dtheta2", "joint-rate estimates (rad/s)", JOINT_RATE, |m| {
+        m.v[7]
+    }),
     e(
         "x_e",
         "FK of the measured pose − arena centre (m)",
@@ -142,52 +167,88 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
     ),
     e(
         "y_e",
-        "",
+        "FK of the measured pose − arena centre (m)",
         |b| b.arena_half[1] + 1.5,
         |m| m.ee.pos[1] - m.center[1],
     ),
     e(
         "z_e",
-        "",
+        "FK of the measured pose − arena centre (m)",
         |b| b.arena_half[2] + 1.5,
         |m| m.ee.pos[2] - m.center[2],
     ),
     e("Rxx_e", "end-effector x axis in {I}", UNIT, |m| {
         m.ee.rot[(0, 0)]
     }),
-    e("Rxy_e", "", UNIT, |m| m.ee.rot[(1, 0)]),
-    e("Rxz_e", "", UNIT, |m| m.ee.rot[(2, 0)]),
+    e("Rxy_e", "end-effector x axis in {I}", UNIT, |m| {
+        m.ee.rot[(1, 0)]
+    }),
+    e("Rxz_e", "end-effector x axis in {I}", UNIT, |m| {
+        m.ee.rot[(2, 0)]
+    }),
     e("Ryx_e", "end-effector y axis in {I}", UNIT, |m| {
         m.ee.rot[(0, 1)]
     }),
-    e("Ryy_e", "", UNIT, |m| m.ee.rot[(1, 1)]),
-    e("Ryz_e", "", UNIT, |m| m.ee.rot[(2, 1)]),
+    e("Ryy_e", "end-effector y axis in {I}", UNIT, |m| {
+        m.ee.rot[(1, 1)]
+    }),
+    e("Ryz_e", "end-effector y axis in {I}", UNIT, |m| {
+        m.ee.rot[(2, 1)]
+    }),
     e(
         "dx_goal",
         "goal position − end-effector position (m)",
         REACH,
         |m| m.goal.pos[0] - m.ee.pos[0],
     ),
-    e("dy_goal", "", REACH, |m| m.goal.pos[1] - m.ee.pos[1]),
-    e("dz_goal", "", REACH, |m| m.goal.pos[2] - m.ee.pos[2]),
+    e(
+        "dy_goal",
+        "goal position − end-effector position (m)",
+        REACH,
+        |m| m.goal.pos[1] - m.ee.pos[1],
+    ),
+    e(
+        "dz_goal",
+        "goal position − end-effector position (m)",
+        REACH,
+        |m| m.goal.pos[2] - m.ee.pos[2],
+    ),
     e("Rxx_goal", "goal x axis in {I}", UNIT, |m| {
         m.goal.rot[(0, 0)]
     }),
-    e("Rxy_goal", "", UNIT, |m| m.goal.rot[(1, 0)]),
-    e("Rxz_goal", "", UNIT, |m| m.goal.rot[(2, 0)]),
+    e("Rxy_goal", "goal x axis in {I}", UNIT, |m| {
+        m.goal.rot[(1, 0)]
+    }),
+    e("Rxz_goal", "goal x axis in {I}", UNIT, |m| {
+        m.goal.rot[(2, 0)]
+    }),
     e("Ryx_goal", "goal y axis in {I}", UNIT, |m| {
         m.goal.rot[(0, 1)]
     }),
-    e("Ryy_goal", "", UNIT, |m| m.goal.rot[(1, 1)]),
-    e("Ryz_goal", "", UNIT, |m| m.goal.rot[(2, 1)]),
+    e("Ryy_goal", "goal y axis in {I}", UNIT, |m| {
+        m.goal.rot[(1, 1)]
+    }),
+    e("Ryz_goal", "goal y axis in {I}", UNIT, |m| {
+        m.goal.rot[(2, 1)]
+    }),
     e(
         "rx_err",
         "rotation vector of R_goal·R_eeᵀ (rad)",
         ROT_VEC,
         |m| m.rot_err[0],
     ),
-    e("ry_err", "", ROT_VEC, |m| m.rot_err[1]),
-    e("rz_err", "", ROT_VEC, |m| m.rot_err[2]),
+    e(
+        "ry_err",
+        "rotation vector of R_goal·R_eeᵀ (rad)",
+        ROT_VEC,
+        |m| m.rot_err[1],
+    ),
+    e(
+        "rz_err",
+        "rotation vector of R_goal·R_eeᵀ (rad)",
+        ROT_VEC,
+        |m| m.rot_err[2],
+    ),
     ObsEntry {
         name: "payload_held",
         doc: "1 while the task's object is held",
@@ -208,20 +269,33 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
         REACH,
         |m| m.goal_zeta[0] - zeta(&m.q)[0],
     ),
-    e("dY_goal_q", "", REACH, |m| m.goal_zeta[1] - zeta(&m.q)[1]),
-    e("dZ_goal_q", "", REACH, |m| m.goal_zeta[2] - zeta(&m.q)[2]),
-    e("dpsi_goal_q", "", ROT_VEC, |m| {
-        wrap_angle(m.goal_zeta[3] - zeta(&m.q)[3])
-    }),
+    e(
+        "dY_goal_q",
+        "goal in ζ space − measured ζ (m)",
+        REACH,
+        |m| m.goal_zeta[1] - zeta(&m.q)[1],
+    ),
+    e(
+        "dZ_goal_q",
+        "goal in ζ space − measured ζ (m)",
+        REACH,
+        |m| m.goal_zeta[2] - zeta(&m.q)[2],
+    ),
+    e(
+        "dpsi_goal_q",
+        "goal in ζ space − measured ζ (rad, wrapped)",
+        ROT_VEC,
+        |m| wrap_angle(m.goal_zeta[3] - zeta(&m.q)[3]),
+    ),
     e(
         "dtheta1_goal_q",
-        "",
+        "goal in ζ space − measured ζ (rad)",
         |_| 4.0 * PI,
         |m| m.goal_zeta[4] - zeta(&m.q)[4],
     ),
     e(
         "dtheta2_goal_q",
-        "",
+        "goal in ζ space − measured ζ (rad)",
         |_| 4.0 * PI,
         |m| m.goal_zeta[5] - zeta(&m.q)[5],
     ),

@@ -10,14 +10,17 @@ whose names are the fields of the core's ``EnvConfig`` (``episode_seconds=5.0``,
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
+from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
 
-from . import errors
+from . import _checks, errors
 from ._native import VecEnv as _NativeVecEnv
 from ._native import episode_fields
 
@@ -34,16 +37,6 @@ def _config_json(config: dict[str, Any]) -> str:
         return json.dumps(config)
     except TypeError as e:
         raise errors.ConfigError(f"configuration is not JSON-serialisable: {e}") from None
-
-
-def _as_actions(actions: Any, n: int, ad: int) -> np.ndarray:
-    try:
-        a = np.asarray(actions, dtype=np.float32)
-    except (TypeError, ValueError) as e:
-        raise errors.InvalidInputError(f"invalid input `actions`: not numeric: {e}") from None
-    if a.size != n * ad:
-        raise errors.InvalidInputError(f"invalid input `actions`: expected {n} x {ad} values, got shape {a.shape}")
-    return np.ascontiguousarray(a.reshape(n, ad))
 
 
 def _spaces(native: _NativeVecEnv) -> tuple[gym.spaces.Box, gym.spaces.Box, dict]:
@@ -72,7 +65,7 @@ class QuadmanipEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
         self.render_mode = render_mode
-        self._size = (int(render_width), int(render_height))
+        self._size = _checks.render_size(render_width, render_height)
         self._native = _NativeVecEnv(_task_id(task), action_mode, 1, 0, "disabled", _config_json(config))
         self.observation_space, self.action_space, self._spec = _spaces(self._native)
         self.task = self._spec["task"]
@@ -82,8 +75,29 @@ class QuadmanipEnv(gym.Env):
         self.reward_terms: list[str] = self._spec["reward_terms"]
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self._spec["control_dt"])))
         self._needs_reset = True
+        self._gym_spec: EnvSpec | None = None
+
+    @property
+    def max_steps(self) -> int:
+        """Agent steps per episode before truncation (``episode_seconds × control_hz``)."""
+        return int(self._spec["max_steps"])
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration: every field of the core's ``EnvConfig``."""
+        return json.loads(self._native.config_json())
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        return self._gym_spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        # gym.make sets the registered spec after construction; its horizon is this env's.
+        self._gym_spec = None if value is None else dataclasses.replace(value, max_episode_steps=self.max_steps)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = _checks.seed("seed", seed)
         super().reset(seed=seed)
         if seed is None and self._needs_reset and not hasattr(self, "_seeded"):
             seed = int(self.np_random.integers(0, 2**63 - 1))
@@ -93,7 +107,9 @@ class QuadmanipEnv(gym.Env):
         return obs[0], {"reference_action": self._native.reference_actions()[0]}
 
     def step(self, action):
-        a = _as_actions(action, 1, self.action_space.shape[0])
+        if self._needs_reset:
+            raise ResetNeeded("step() before reset(): call reset() first")
+        a = _checks.actions(action, (self.action_space.shape[0],))[None, :]
         obs, rew, term, trunc = self._native.step(a)
         info = self._info(bool(term[0] or trunc[0]))
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
@@ -154,6 +170,7 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         **config: Any,
     ) -> None:
         config.pop("max_episode_steps", None)
+        size = _checks.render_size(render_width, render_height)
         if isinstance(autoreset_mode, AutoresetMode):
             autoreset_mode = {v: k for k, v in self._MODES.items()}[autoreset_mode]
         if autoreset_mode not in self._MODES:
@@ -165,14 +182,20 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
             self._native = _backend
         else:
             self._native = _NativeVecEnv(
-                _task_id(task), action_mode, int(num_envs), int(seed), autoreset_mode, _config_json(config), threads
+                _task_id(task),
+                action_mode,
+                _checks.num_envs(num_envs),
+                _checks.integer("seed", seed, 0, _checks.MAX_SEED),
+                autoreset_mode,
+                _config_json(config),
+                _checks.threads(threads),
             )
         self.num_envs = self._native.num_envs
         self.single_observation_space, self.single_action_space, self._spec = _spaces(self._native)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.render_mode = render_mode
-        self._size = (int(render_width), int(render_height))
+        self._size = size
         self.metadata = dict(
             self.metadata,
             autoreset_mode=self._MODES[autoreset_mode],
@@ -197,14 +220,27 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
             if any(s is not None for s in seed[1:]) or len(seed) != self.num_envs:
                 raise errors.InvalidInputError("invalid input `seed`: pass one int; env i then draws from (seed, i)")
             seed = seed[0]
+        seed = _checks.seed("seed", seed)
         if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().generate_state(2, dtype=np.uint64)[0] >> np.uint64(1))
         self._seeded = True
         obs = self._native.reset(seed=seed, mask=mask)
         return obs, self._infos(reset=True)
 
+    @property
+    def max_steps(self) -> int:
+        """Agent steps per episode before truncation."""
+        return int(self._spec["max_steps"])
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration: every field of the core's ``EnvConfig``."""
+        return json.loads(self._native.config_json())
+
     def step(self, actions):
-        a = _as_actions(actions, self.num_envs, self.single_action_space.shape[0])
+        if not self._seeded:
+            raise ResetNeeded("step() before reset(): call reset() first")
+        a = _checks.actions(actions, (self.num_envs, self.single_action_space.shape[0]))
         obs, rew, term, trunc = self._native.step(a)
         infos = self._infos(reset=False)
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
@@ -260,3 +296,24 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         close = getattr(self._native, "close", None)
         if close is not None:
             close()
+
+
+def _registered(registered: str, cls: type, kwargs: dict[str, Any]) -> Any:
+    """The env of a registered id: a ``task`` keyword may only repeat the id's task."""
+    task = kwargs.pop("task", registered)
+    if not isinstance(task, str) or _task_id(task) != registered:
+        raise errors.ConfigError(
+            f"invalid configuration: `task`: quadmanip/{registered} is {registered}, not {task!r} "
+            f"(use the other task's id instead)"
+        )
+    return cls(registered, **kwargs)
+
+
+def make_registered_env(registered: str, **kwargs: Any) -> QuadmanipEnv:
+    """Entry point of ``gymnasium.make("quadmanip/<task>")``."""
+    return _registered(registered, QuadmanipEnv, kwargs)
+
+
+def make_registered_vector_env(registered: str, **kwargs: Any) -> QuadmanipVectorEnv:
+    """Entry point of ``gymnasium.make_vec("quadmanip/<task>", vectorization_mode="vector_entry_point")``."""
+    return _registered(registered, QuadmanipVectorEnv, kwargs)

@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from . import errors
+from . import _checks, errors
 from ._native import VecEnv as _NativeVecEnv
-from .env import EPISODE_FIELDS, TERMINATION_REASONS, _as_actions, _config_json, _spaces, _task_id
+from .env import EPISODE_FIELDS, TERMINATION_REASONS, _config_json, _spaces, _task_id
 
 
 class QuadmanipSB3VecEnv(VecEnv):
@@ -43,21 +43,28 @@ class QuadmanipSB3VecEnv(VecEnv):
             self._native = _backend
         else:
             self._native = _NativeVecEnv(
-                _task_id(task), action_mode, int(num_envs), int(seed), "same_step", _config_json(config), threads
+                _task_id(task),
+                action_mode,
+                _checks.num_envs(num_envs),
+                _checks.integer("seed", seed, 0, _checks.MAX_SEED),
+                "same_step",
+                _config_json(config),
+                _checks.threads(threads),
             )
         obs_space, act_space, self._spec = _spaces(self._native)
         self.render_mode = render_mode
-        self._size = (int(render_width), int(render_height))
+        self._size = _checks.render_size(render_width, render_height)
         self.task = self._spec["task"]
         self.action_mode = self._spec["action_mode"]
         self._attrs: dict[str, list[Any]] = {}
         self._actions: np.ndarray | None = None
-        self._next_seed: int | None = int(seed)
+        self._next_seed: int | None = _checks.integer("seed", seed, 0, _checks.MAX_SEED)
         super().__init__(self._native.num_envs, obs_space, act_space)
 
     # -- core API ---------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else self._next_seed
+        seed = _checks.seed("seed", seed)
         self._next_seed = None
         obs = self._native.reset(seed=seed)
         self._reset_seeds()
@@ -65,7 +72,7 @@ class QuadmanipSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = _as_actions(actions, self.num_envs, int(self._spec["act_dim"]))
+        self._actions = _checks.actions(actions, (self.num_envs, int(self._spec["act_dim"])))
 
     def step_wait(self):
         if self._actions is None:
