@@ -177,11 +177,11 @@ def rollout(policy: Policy, episodes: int, seed: int, overrides: dict[str, Any] 
     while live.any() and k < max_steps:
         actions = policy.act(venv, obs)
         obs, _, dones, infos = venv.step(actions)
-        s, p, o = native.task_status()
-        pos[k, live] = p[live]
-        ori[k, live] = o[live]
-        succ[k, live] = s[live]
-        grasp[k, live] = native.reward_terms()[live, grasp_col] > 0
+        out = base.last_outputs  # this step's outputs, no further call into the batch
+        pos[k, live] = out["pos_err"][live]
+        ori[k, live] = out["ori_err"][live]
+        succ[k, live] = out["success"][live]
+        grasp[k, live] = out["reward_terms"][live, grasp_col] > 0
         for i in np.flatnonzero(dones & live):
             st = infos[i]["episode_stats"]
             stats[i] = [st[f] for f in EPISODE_FIELDS]

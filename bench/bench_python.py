@@ -156,19 +156,22 @@ def main() -> None:
 
     mj_loop_rate = median_rate(mj_loop, steps // 10)
 
-    # --- batch step: Python vs Rust ----------------------------------------------------------
-    venv = gym.make_vec(
-        "quadmanip/Reach-v1", num_envs=n_batch, vectorization_mode="vector_entry_point", action_mode="dob"
-    )
-    venv.reset(seed=0)
-    native = venv.unwrapped._native
+    # --- batch step: Python vs Rust (one call into Rust per Python step) -------------------
+    def python_vs_rust(n: int, steps: int) -> tuple[float, float]:
+        venv = gym.make_vec(
+            "quadmanip/Reach-v1", num_envs=n, vectorization_mode="vector_entry_point", action_mode="dob"
+        )
+        venv.reset(seed=0)
+        native = venv.unwrapped._native
 
-    def py_steps():
-        for _ in range(batch_steps):
-            venv.step(venv.unwrapped.reference_actions())
+        def py_steps():
+            for _ in range(steps):
+                venv.step(venv.unwrapped.reference_actions())
 
-    py_rate = median_rate(py_steps, batch_steps * n_batch)
-    rust_rate = median_rate(lambda: native.step_reference_n(batch_steps), batch_steps * n_batch)
+        return median_rate(py_steps, steps * n), median_rate(lambda: native.step_reference_n(steps), steps * n)
+
+    py_rate, rust_rate = python_vs_rust(n_batch, batch_steps)
+    py1_rate, rust1_rate = python_vs_rust(1, 20 * batch_steps)
     n_sync = 64 if args.quick else 256
     sync = gym.vector.SyncVectorEnv([lambda: gym.make("quadmanip/Reach-v1", action_mode="dob") for _ in range(n_sync)])
     sync.reset(seed=0)
@@ -186,6 +189,8 @@ def main() -> None:
         ("physics: MuJoCo mj_step loop from Python", mj_loop_rate, "steps/s"),
         (f"env: make_vec batch stepped from Python (N={n_batch})", py_rate, "env steps/s"),
         (f"env: same batch stepped in Rust (N={n_batch})", rust_rate, "env steps/s"),
+        ("env: make_vec batch stepped from Python (N=1)", py1_rate, "env steps/s"),
+        ("env: same batch stepped in Rust (N=1)", rust1_rate, "env steps/s"),
         (f"env: gymnasium SyncVectorEnv of single envs (N={n_sync})", sync_rate, "env steps/s"),
     ]
     result = {
@@ -195,6 +200,7 @@ def main() -> None:
         "ratio_rust_over_mujoco_native": ours_rate / mj_native_rate,
         "ratio_rust_over_mujoco_python_loop": ours_rate / mj_loop_rate,
         "ratio_python_over_rust_batch": rust_rate / py_rate,
+        "ratio_python_over_rust_batch_n1": rust1_rate / py1_rate,
         "ratio_native_over_syncvectorenv": py_rate / sync_rate,
     }
     if args.json:
@@ -210,7 +216,12 @@ def main() -> None:
     )
     print(f"Rust RK4 / MuJoCo Python loop:         {result['ratio_rust_over_mujoco_python_loop']:.2f}x")
     print(
-        f"Rust-stepped / Python-stepped batch:   {result['ratio_python_over_rust_batch']:.3f}x  (SPEC target <= 1.2x)"
+        f"Rust-stepped / Python-stepped batch:   {result['ratio_python_over_rust_batch']:.3f}x at N={n_batch}"
+        "  (SPEC target <= 1.05x at N = 1024)"
+    )
+    print(
+        f"                                       {result['ratio_python_over_rust_batch_n1']:.3f}x at N=1"
+        "  (SPEC target <= 1.5x)"
     )
     print(f"native make_vec / SyncVectorEnv:       {result['ratio_native_over_syncvectorenv']:.1f}x")
 

@@ -25,6 +25,7 @@ pub mod error;
 pub mod eval;
 pub mod kinematics;
 pub mod model;
+pub mod output;
 pub mod render;
 pub mod rng;
 pub mod scenario;

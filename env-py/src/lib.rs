@@ -22,11 +22,12 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyType;
+use pyo3::types::{PyDict, PyType};
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
-use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats, N_REWARD_TERMS, Termination};
+use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats};
 use quadmanip_core::kinematics::{IkOptions, Pose, fk, ik};
+use quadmanip_core::output::{STEP_COLUMNS, Values};
 use quadmanip_core::task::TaskKind;
 use quadmanip_core::{Error, Model, PlantConfig};
 
@@ -95,6 +96,37 @@ fn mat2<'py, T: numpy::Element>(
     Array2::from_shape_vec((rows, cols), v)
         .map(|a| a.into_pyarray(py))
         .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// Every column of [`STEP_COLUMNS`] of `batch` as a dict of numpy arrays.
+fn outputs<'py>(py: Python<'py>, batch: &Batch) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    fn array<'py, T: numpy::Element + Clone>(
+        py: Python<'py>,
+        v: std::borrow::Cow<'_, [T]>,
+        shape: &[usize],
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let v = v.into_owned();
+        Ok(match *shape {
+            [_] => Array1::from_vec(v).into_pyarray(py).into_any(),
+            [n, w] => Array2::from_shape_vec((n, w), v)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .into_pyarray(py)
+                .into_any(),
+            _ => return Err(PyValueError::new_err("a step column is 1-D or 2-D")),
+        })
+    }
+    for c in &STEP_COLUMNS {
+        let shape = c.shape(batch.len(), batch.spec());
+        let a = match c.values(batch) {
+            Values::F32(v) => array(py, v, &shape)?,
+            Values::F64(v) => array(py, v, &shape)?,
+            Values::Bool(v) => array(py, v, &shape)?,
+            Values::I8(v) => array(py, v, &shape)?,
+        };
+        d.set_item(c.name, a)?;
+    }
+    Ok(d)
 }
 
 /// A batch of QMS environments stepped in Rust.
@@ -172,7 +204,7 @@ impl PyVecEnv {
         py: Python<'py>,
         seed: Option<u64>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
-    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    ) -> PyResult<Bound<'py, PyDict>> {
         guarded(|| {
             let n = self.batch.len();
             let mask: Vec<bool> = match mask {
@@ -185,23 +217,17 @@ impl PyVecEnv {
             let batch = &mut self.batch;
             py.detach(|| batch.reset_masked(&mask, seed))
                 .map_err(py_err)?;
-            self.observations(py)
+            outputs(py, &self.batch)
         })
     }
 
-    /// Steps with `actions` (float32, shape (num_envs, act_dim)); returns
-    /// (observations, rewards, terminated, truncated).
-    #[allow(clippy::type_complexity)]
+    /// Steps with `actions` (float32, shape (num_envs, act_dim)) and returns every per-step
+    /// output as a dict of arrays (`step_columns()`: one call per step).
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    ) -> PyResult<Bound<'py, PyDict>> {
         guarded(|| {
             let (n, ad) = (self.batch.len(), self.batch.spec().act_dim);
             let shape = actions.shape();
@@ -211,19 +237,22 @@ impl PyVecEnv {
                     format!("expected shape ({n}, {ad}), got {shape:?}"),
                 ));
             }
-            let owned: Vec<f32> = match actions.as_slice() {
-                Ok(s) => s.to_vec(),
-                Err(_) => actions.as_array().iter().copied().collect(),
-            };
             let batch = &mut self.batch;
-            py.detach(|| batch.step(&owned)).map_err(py_err)?;
-            Ok((
-                self.observations(py)?,
-                vec1(py, self.batch.rewards().to_vec()),
-                vec1(py, self.batch.terminated().to_vec()),
-                vec1(py, self.batch.truncated().to_vec()),
-            ))
+            match actions.as_slice() {
+                Ok(a) => py.detach(|| batch.step(a)),
+                Err(_) => {
+                    let owned: Vec<f32> = actions.as_array().iter().copied().collect();
+                    py.detach(|| batch.step(&owned))
+                }
+            }
+            .map_err(py_err)?;
+            outputs(py, &self.batch)
         })
+    }
+
+    /// Every per-step output of the last step (or reset), as `step` returns them.
+    fn outputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        outputs(py, &self.batch)
     }
 
     /// Current observations (num_envs, obs_dim).
@@ -242,81 +271,6 @@ impl PyVecEnv {
             self.batch.reference_actions().to_vec(),
             self.batch.len(),
             self.batch.spec().act_dim,
-        )
-    }
-    /// Last observations of envs that ended in the last step (same-step mode).
-    fn final_observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        mat2(
-            py,
-            self.batch.final_observations().to_vec(),
-            self.batch.len(),
-            self.batch.spec().obs_dim,
-        )
-    }
-    /// Which envs have a final observation from the last step.
-    fn has_final<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        vec1(
-            py,
-            (0..self.batch.len())
-                .map(|i| self.batch.has_final(i))
-                .collect(),
-        )
-    }
-    /// Which envs were reset at the start of the last step (next-step mode).
-    fn was_reset<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        vec1(
-            py,
-            (0..self.batch.len())
-                .map(|i| self.batch.was_reset(i))
-                .collect(),
-        )
-    }
-    /// Reward terms of the last step (num_envs, n_terms), in `spec.reward_terms` order.
-    fn reward_terms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        mat2(
-            py,
-            self.batch.reward_term_rows(),
-            self.batch.len(),
-            N_REWARD_TERMS,
-        )
-    }
-    /// Termination code per env: −1 none, 0 success, 1 crash, 2 tilt, 3 out_of_bounds,
-    /// 4 diverged, 5 dropped.
-    fn termination_codes<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i8>> {
-        vec1(
-            py,
-            (0..self.batch.len())
-                .map(|i| Termination::code_of(self.batch.info(i).and_then(|x| x.termination)))
-                .collect(),
-        )
-    }
-    /// Whether each env's task has succeeded in its episode, and its true errors
-    /// (success, pos_err m, ori_err rad).
-    #[allow(clippy::type_complexity)]
-    fn task_status<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<f64>>,
-    ) {
-        let n = self.batch.len();
-        let info = |i| self.batch.info(i).copied().unwrap_or_default();
-        (
-            vec1(py, (0..n).map(|i| info(i).success).collect()),
-            vec1(py, (0..n).map(|i| info(i).pos_err).collect()),
-            vec1(py, (0..n).map(|i| info(i).ori_err).collect()),
-        )
-    }
-    /// Statistics of episodes that ended in the last step (num_envs, len(episode_fields())),
-    /// columns as `episode_fields()`; NaN rows for envs whose episode did not end.
-    fn episode_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        mat2(
-            py,
-            self.batch.episode_stat_rows(),
-            self.batch.len(),
-            EpisodeStats::WIDTH,
         )
     }
     /// An RGB frame (height, width, 3) of env `index`.
@@ -697,7 +651,16 @@ fn observation_layout() -> Vec<(&'static str, &'static str)> {
         .collect()
 }
 
-/// Names of the columns of `VecEnv.episode_stats()`.
+/// The per-step outputs `VecEnv.step` returns: `(name, dtype, meaning)`.
+#[pyfunction]
+fn step_columns() -> Vec<(&'static str, &'static str, &'static str)> {
+    STEP_COLUMNS
+        .iter()
+        .map(|c| (c.name, c.dtype.name(), c.doc))
+        .collect()
+}
+
+/// Names of the columns of the `episode_stats` output.
 #[pyfunction]
 fn episode_fields() -> Vec<&'static str> {
     EpisodeStats::FIELDS.to_vec()
@@ -806,6 +769,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(action_modes, m)?)?;
     m.add_function(wrap_pyfunction!(episode_fields, m)?)?;
     m.add_function(wrap_pyfunction!(observation_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(step_columns, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(paper_scenario, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

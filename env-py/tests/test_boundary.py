@@ -100,3 +100,50 @@ def test_an_env_tells_its_horizon_config_and_layout():
     names = [e.name for e in quadmanip.observation_layout()]
     assert names == list(env.unwrapped.obs_names[: len(names)])
     assert all(e.meaning for e in quadmanip.observation_layout())
+
+
+class _Counting:
+    """A native batch whose method calls are counted."""
+
+    def __init__(self, inner):
+        self._inner, self.calls = inner, []
+
+    def __getattr__(self, name):
+        attr = getattr(self._inner, name)
+        if not callable(attr):
+            return attr
+
+        def call(*a, **k):
+            self.calls.append(name)
+            return attr(*a, **k)
+
+        return call
+
+
+def test_one_step_is_one_call_into_rust():
+    from quadmanip._native import VecEnv as Native
+    from quadmanip.sb3 import QuadmanipSB3VecEnv
+
+    gym_native = _Counting(Native("Reach-v1", "dob", 4, 0, "same_step", '{"episode_seconds": 0.5}'))
+    venv = quadmanip.QuadmanipVectorEnv("Reach-v1", num_envs=4, autoreset_mode="same_step", _backend=gym_native)
+    sb3_native = _Counting(Native("Reach-v1", "dob", 4, 0, "same_step", '{"episode_seconds": 0.5}'))
+    sb3 = QuadmanipSB3VecEnv("Reach-v1", num_envs=4, _backend=sb3_native)
+    venv.reset(seed=1)
+    sb3.reset()
+    gym_native.calls.clear()
+    sb3_native.calls.clear()
+    ended = 0
+    for _ in range(60):  # through two episode ends (25 steps each): infos need no extra call
+        *_, infos = venv.step(venv.reference_actions())
+        _, _, dones, _ = sb3.step(sb3.reference_actions())
+        ended += int(dones.sum()) + int("episode_stats" in infos)
+    assert ended >= 8
+    assert gym_native.calls == ["step"] * 60
+    assert sb3_native.calls == ["step"] * 60
+    single = quadmanip.QuadmanipEnv("Reach-v1", episode_seconds=0.5)
+    single.reset(seed=0)
+    counting = _Counting(single._native)
+    single._native = counting
+    for _ in range(25):  # past the end of the 25-step episode: its stats come with the step
+        _, _, term, trunc, info = single.step(single.reference_action())
+    assert counting.calls == ["step"] * 25 and trunc and "episode_stats" in info

@@ -20,7 +20,8 @@ use std::time::{Duration, Instant};
 
 use quadmanip_core::Error;
 use quadmanip_core::batch::{AutoReset, Batch};
-use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats, N_REWARD_TERMS, Termination};
+use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::output::{STEP_COLUMNS, StepColumn, Values};
 use quadmanip_core::task::TaskKind;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
@@ -109,30 +110,6 @@ fn tensor_f32(shape: &[usize], v: &[f32]) -> Tensor {
     }
 }
 
-fn tensor_f64(shape: &[usize], v: &[f64]) -> Tensor {
-    Tensor {
-        dtype: "float64".into(),
-        shape: shape.iter().map(|s| *s as u64).collect(),
-        data: v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-    }
-}
-
-fn tensor_bool(v: &[bool]) -> Tensor {
-    Tensor {
-        dtype: "bool".into(),
-        shape: vec![v.len() as u64],
-        data: v.iter().map(|b| u8::from(*b)).collect(),
-    }
-}
-
-fn tensor_i8(v: &[i8]) -> Tensor {
-    Tensor {
-        dtype: "int8".into(),
-        shape: vec![v.len() as u64],
-        data: v.iter().map(|b| *b as u8).collect(),
-    }
-}
-
 /// Decodes a float32 tensor of exactly `shape`; errors name `field`.
 pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Vec<f32>, Status> {
     let t = t.ok_or_else(|| Status::invalid_argument(format!("{field}: missing")))?;
@@ -200,45 +177,72 @@ fn spec_of(id: &str, b: &Batch) -> Spec {
     }
 }
 
-/// Everything of the last step of `b`, as a response.
+/// A column of `b` as a tensor (little-endian bytes, the column's dtype and shape).
+fn tensor_of(c: &StepColumn, b: &Batch) -> Tensor {
+    let shape: Vec<u64> = c
+        .shape(b.len(), b.spec())
+        .iter()
+        .map(|s| *s as u64)
+        .collect();
+    let data: Vec<u8> = match c.values(b) {
+        Values::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        Values::F64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        Values::Bool(v) => v.iter().map(|x| u8::from(*x)).collect(),
+        Values::I8(v) => v.iter().map(|x| *x as u8).collect(),
+    };
+    Tensor {
+        dtype: c.dtype.name().into(),
+        shape,
+        data,
+    }
+}
+
+/// Everything of the last step of `b`, as a response: every column of [`STEP_COLUMNS`] in
+/// the field of its name.
 pub fn step_response(b: &Batch) -> StepResponse {
-    let n = b.len();
-    let (od, ad) = (b.spec().obs_dim, b.spec().act_dim);
-    let info = |i| b.info(i).copied().unwrap_or_default();
-    StepResponse {
-        obs: Some(tensor_f32(&[n, od], b.observations())),
-        rewards: Some(tensor_f64(&[n], b.rewards())),
-        terminated: Some(tensor_bool(b.terminated())),
-        truncated: Some(tensor_bool(b.truncated())),
-        final_obs: Some(tensor_f32(&[n, od], b.final_observations())),
-        has_final: Some(tensor_bool(
-            &(0..n).map(|i| b.has_final(i)).collect::<Vec<_>>(),
-        )),
-        was_reset: Some(tensor_bool(
-            &(0..n).map(|i| b.was_reset(i)).collect::<Vec<_>>(),
-        )),
-        reward_terms: Some(tensor_f64(&[n, N_REWARD_TERMS], &b.reward_term_rows())),
-        termination_codes: Some(tensor_i8(
-            &(0..n)
-                .map(|i| Termination::code_of(info(i).termination))
-                .collect::<Vec<_>>(),
-        )),
-        success: Some(tensor_bool(
-            &(0..n).map(|i| info(i).success).collect::<Vec<_>>(),
-        )),
-        pos_err: Some(tensor_f64(
-            &[n],
-            &(0..n).map(|i| info(i).pos_err).collect::<Vec<_>>(),
-        )),
-        ori_err: Some(tensor_f64(
-            &[n],
-            &(0..n).map(|i| info(i).ori_err).collect::<Vec<_>>(),
-        )),
-        episode_stats: Some(tensor_f64(
-            &[n, EpisodeStats::WIDTH],
-            &b.episode_stat_rows(),
-        )),
-        reference_action: Some(tensor_f32(&[n, ad], b.reference_actions())),
+    let mut r = StepResponse::default();
+    for c in &STEP_COLUMNS {
+        if let Some(f) = response_field(&mut r, c.name) {
+            *f = Some(tensor_of(c, b));
+        }
+    }
+    r
+}
+
+/// The response field that carries the column `name`.
+fn response_field<'a>(r: &'a mut StepResponse, name: &str) -> Option<&'a mut Option<Tensor>> {
+    Some(match name {
+        "obs" => &mut r.obs,
+        "rewards" => &mut r.rewards,
+        "terminated" => &mut r.terminated,
+        "truncated" => &mut r.truncated,
+        "final_obs" => &mut r.final_obs,
+        "has_final" => &mut r.has_final,
+        "was_reset" => &mut r.was_reset,
+        "reward_terms" => &mut r.reward_terms,
+        "termination_codes" => &mut r.termination_codes,
+        "success" => &mut r.success,
+        "pos_err" => &mut r.pos_err,
+        "ori_err" => &mut r.ori_err,
+        "episode_stats" => &mut r.episode_stats,
+        "reference_action" => &mut r.reference_action,
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod output_tests {
+    use super::*;
+
+    #[test]
+    fn the_response_carries_every_step_column() {
+        let mut r = StepResponse::default();
+        let missing: Vec<&str> = STEP_COLUMNS
+            .iter()
+            .map(|c| c.name)
+            .filter(|n| response_field(&mut r, n).is_none())
+            .collect();
+        assert!(missing.is_empty(), "the protocol lacks {missing:?}");
     }
 }
 

@@ -20,12 +20,9 @@ from gymnasium.envs.registration import EnvSpec
 from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
 
-from . import _checks, errors
+from . import _checks, _outputs, errors
 from ._native import VecEnv as _NativeVecEnv
-from ._native import episode_fields
-
-TERMINATION_REASONS = ("success", "crash", "tilt", "out_of_bounds", "diverged", "dropped")
-EPISODE_FIELDS = tuple(episode_fields())  # column names of episode_stats(), from the core
+from ._outputs import EPISODE_FIELDS, TERMINATION_REASONS  # noqa: F401  (re-exported)
 
 
 def _task_id(task: str) -> str:
@@ -76,6 +73,7 @@ class QuadmanipEnv(gym.Env):
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self._spec["control_dt"])))
         self._needs_reset = True
         self._gym_spec: EnvSpec | None = None
+        self._out = self._native.outputs()
 
     @property
     def max_steps(self) -> int:
@@ -102,38 +100,21 @@ class QuadmanipEnv(gym.Env):
         if seed is None and self._needs_reset and not hasattr(self, "_seeded"):
             seed = int(self.np_random.integers(0, 2**63 - 1))
         self._seeded = True
-        obs = self._native.reset(seed=seed)
+        self._out = self._native.reset(seed=seed)
         self._needs_reset = False
-        return obs[0], {"reference_action": self._native.reference_actions()[0]}
+        return self._out["obs"][0], {"reference_action": self._out["reference_action"][0]}
 
     def step(self, action):
         if self._needs_reset:
             raise ResetNeeded("step() before reset(): call reset() first")
         a = _checks.actions(action, (self.action_space.shape[0],))[None, :]
-        obs, rew, term, trunc = self._native.step(a)
-        info = self._info(bool(term[0] or trunc[0]))
-        return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
-
-    def _info(self, done: bool) -> dict[str, Any]:
-        terms = self._native.reward_terms()[0]
-        success, pos, ori = self._native.task_status()
-        code = int(self._native.termination_codes()[0])
-        info: dict[str, Any] = {
-            "reward_terms": {k: float(v) for k, v in zip(self.reward_terms, terms)},
-            "is_success": bool(success[0]),
-            "pos_err": float(pos[0]),
-            "ori_err": float(ori[0]),
-            "termination_reason": TERMINATION_REASONS[code] if code >= 0 else None,
-            "reference_action": self._native.reference_actions()[0],
-        }
-        if done:
-            stats = self._native.episode_stats()[0]
-            info["episode_stats"] = {k: float(v) for k, v in zip(EPISODE_FIELDS, stats)}
-        return info
+        out = self._out = self._native.step(a)
+        info = _outputs.single_info(out, self.reward_terms)
+        return out["obs"][0], float(out["rewards"][0]), bool(out["terminated"][0]), bool(out["truncated"][0]), info
 
     def reference_action(self) -> np.ndarray:
         """The analytic DOB controller's action for the current observation."""
-        return self._native.reference_actions()[0]
+        return self._out["reference_action"][0].copy()
 
     def render(self):
         if self.render_mode == "rgb_array":
@@ -207,6 +188,8 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         self.action_names: list[str] = self._spec["action_names"]
         self.reward_terms: list[str] = self._spec["reward_terms"]
         self._seeded = False
+        self._same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+        self._out = self._native.outputs()
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
         mask = None
@@ -224,8 +207,8 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().generate_state(2, dtype=np.uint64)[0] >> np.uint64(1))
         self._seeded = True
-        obs = self._native.reset(seed=seed, mask=mask)
-        return obs, self._infos(reset=True)
+        out = self._out = self._native.reset(seed=seed, mask=mask)
+        return out["obs"], _outputs.vector_infos(out, self.reward_terms, self._same_step, reset=True)
 
     @property
     def max_steps(self) -> int:
@@ -241,47 +224,18 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
         if not self._seeded:
             raise ResetNeeded("step() before reset(): call reset() first")
         a = _checks.actions(actions, (self.num_envs, self.single_action_space.shape[0]))
-        obs, rew, term, trunc = self._native.step(a)
-        infos = self._infos(reset=False)
-        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
-            has_final = self._native.has_final()
-            if has_final.any():
-                infos["final_obs"] = np.where(has_final[:, None], self._native.final_observations(), 0.0)
-                infos["_final_obs"] = has_final
-        return obs, rew, term, trunc, infos
-
-    def _infos(self, reset: bool) -> dict[str, Any]:
-        n = self.num_envs
-        ones = np.ones(n, dtype=bool)
-        infos: dict[str, Any] = {"reference_action": self._native.reference_actions(), "_reference_action": ones}
-        if reset:
-            return infos
-        terms = self._native.reward_terms()
-        infos["reward_terms"] = {k: terms[:, i] for i, k in enumerate(self.reward_terms)}
-        infos["_reward_terms"] = ones
-        success, pos, ori = self._native.task_status()
-        infos.update(is_success=success, _is_success=ones, pos_err=pos, _pos_err=ones, ori_err=ori, _ori_err=ones)
-        codes = self._native.termination_codes()
-        done = codes >= 0
-        if done.any():
-            infos["termination_reason"] = np.array(
-                [TERMINATION_REASONS[c] if c >= 0 else "" for c in codes], dtype=object
-            )
-            infos["_termination_reason"] = done
-        stats = self._native.episode_stats()
-        ended = ~np.isnan(stats[:, 0])
-        if ended.any():
-            infos["episode_stats"] = {k: stats[:, i] for i, k in enumerate(EPISODE_FIELDS)}
-            infos["_episode_stats"] = ended
-        was_reset = self._native.was_reset()
-        if was_reset.any():
-            infos["autoreset"] = was_reset
-            infos["_autoreset"] = was_reset
-        return infos
+        out = self._out = self._native.step(a)
+        infos = _outputs.vector_infos(out, self.reward_terms, self._same_step)
+        return out["obs"], out["rewards"], out["terminated"], out["truncated"], infos
 
     def reference_actions(self) -> np.ndarray:
         """The analytic DOB controller's actions for the current observations (num_envs, act_dim)."""
-        return self._native.reference_actions()
+        return self._out["reference_action"].copy()
+
+    @property
+    def last_outputs(self) -> dict[str, np.ndarray]:
+        """Every per-step output of the last step or reset (``quadmanip._native.step_columns()``)."""
+        return self._out
 
     def render(self):
         if self.render_mode != "rgb_array":

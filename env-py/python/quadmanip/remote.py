@@ -19,7 +19,7 @@ from typing import Any
 import grpc
 import numpy as np
 
-from . import errors
+from . import _outputs, errors
 from ._proto.quadmanip.v1 import env_pb2 as pb
 from ._proto.quadmanip.v1 import env_pb2_grpc as pb_grpc
 from .env import QuadmanipVectorEnv, _config_json, _task_id
@@ -117,9 +117,9 @@ class RemoteBatch:
             "reward_terms": list(spec.reward_terms),
         }
         self._config = spec.config_json
-        self._obs = np.zeros((self.num_envs, self.obs_dim), np.float32)
-        self._ref = np.zeros((self.num_envs, self.act_dim), np.float32)
-        self._last: pb.StepResponse | None = None
+        self._out = self._after_reset(
+            np.zeros((self.num_envs, self.obs_dim), np.float32), np.zeros((self.num_envs, self.act_dim), np.float32)
+        )
         self._closed = False
         # Streaming: one bidirectional StreamStep call carries every step (no per-call
         # set-up); the server closes the session when the stream ends.
@@ -144,17 +144,35 @@ class RemoteBatch:
     def config_json(self) -> str:
         return self._config
 
-    def reset(self, seed: int | None = None, mask: np.ndarray | None = None) -> np.ndarray:
+    def _after_reset(self, obs: np.ndarray, ref: np.ndarray) -> _outputs.Outputs:
+        """The outputs right after a reset, as the native batch has them."""
+        n = self.num_envs
+        return {
+            "obs": obs,
+            "rewards": np.zeros(n),
+            "terminated": np.zeros(n, bool),
+            "truncated": np.zeros(n, bool),
+            "final_obs": np.zeros_like(obs),
+            "has_final": np.zeros(n, bool),
+            "was_reset": np.zeros(n, bool),
+            "reward_terms": np.zeros((n, len(self._spec["reward_terms"]))),
+            "termination_codes": np.full(n, -1, np.int8),
+            "success": np.zeros(n, bool),
+            "pos_err": np.zeros(n),
+            "ori_err": np.zeros(n),
+            "episode_stats": np.full((n, len(_outputs.EPISODE_FIELDS)), np.nan),
+            "reference_action": ref,
+        }
+
+    def reset(self, seed: int | None = None, mask: np.ndarray | None = None) -> _outputs.Outputs:
         req = pb.ResetRequest(session_id=self._id, mask=[] if mask is None else [bool(m) for m in mask])
         if seed is not None:
             req.seed = int(seed)
         r = self._call(self._stub.Reset, req)
-        self._obs = _array(r.obs)
-        self._ref = _array(r.reference_action)
-        self._last = None
-        return self._obs.copy()
+        self._out = self._after_reset(_array(r.obs), _array(r.reference_action))
+        return self._out
 
-    def step(self, actions: np.ndarray):
+    def step(self, actions: np.ndarray) -> _outputs.Outputs:
         req = pb.StepRequest(session_id=self._id, actions=_tensor(actions))
         if self._requests is not None and self._responses is not None:
             if self._closed:
@@ -166,45 +184,18 @@ class RemoteBatch:
                 _raise(e)
         else:
             r = self._call(self._stub.Step, req)
-        self._last = r
-        self._obs = _array(r.obs)
-        self._ref = _array(r.reference_action)
-        return self._obs.copy(), _array(r.rewards), _array(r.terminated), _array(r.truncated)
+        # Decoded once: every column the core declares, by its name.
+        self._out = {name: _array(getattr(r, name)) for name in _outputs.COLUMNS}
+        return self._out
 
-    def _field(self, name: str, default: np.ndarray) -> np.ndarray:
-        return default if self._last is None else _array(getattr(self._last, name))
+    def outputs(self) -> _outputs.Outputs:
+        return self._out
 
     def observations(self) -> np.ndarray:
-        return self._obs.copy()
+        return self._out["obs"].copy()
 
     def reference_actions(self) -> np.ndarray:
-        return self._ref.copy()
-
-    def final_observations(self) -> np.ndarray:
-        return self._field("final_obs", np.zeros_like(self._obs))
-
-    def has_final(self) -> np.ndarray:
-        return self._field("has_final", np.zeros(self.num_envs, bool))
-
-    def was_reset(self) -> np.ndarray:
-        return self._field("was_reset", np.zeros(self.num_envs, bool))
-
-    def reward_terms(self) -> np.ndarray:
-        return self._field("reward_terms", np.zeros((self.num_envs, 8)))
-
-    def termination_codes(self) -> np.ndarray:
-        return self._field("termination_codes", np.full(self.num_envs, -1, np.int8))
-
-    def task_status(self):
-        z = np.zeros(self.num_envs)
-        return (
-            self._field("success", np.zeros(self.num_envs, bool)),
-            self._field("pos_err", z),
-            self._field("ori_err", z),
-        )
-
-    def episode_stats(self) -> np.ndarray:
-        return self._field("episode_stats", np.full((self.num_envs, 8), np.nan))
+        return self._out["reference_action"].copy()
 
     def render(self, index: int = 0, width: int = 480, height: int = 360) -> np.ndarray:
         t = self._call(

@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from . import _checks, errors
+from . import _checks, _outputs, errors
 from ._native import VecEnv as _NativeVecEnv
-from .env import EPISODE_FIELDS, TERMINATION_REASONS, _config_json, _spaces, _task_id
+from .env import _config_json, _spaces, _task_id
 
 
 class QuadmanipSB3VecEnv(VecEnv):
@@ -59,6 +59,7 @@ class QuadmanipSB3VecEnv(VecEnv):
         self._attrs: dict[str, list[Any]] = {}
         self._actions: np.ndarray | None = None
         self._next_seed: int | None = _checks.integer("seed", seed, 0, _checks.MAX_SEED)
+        self._out = self._native.outputs()
         super().__init__(self._native.num_envs, obs_space, act_space)
 
     # -- core API ---------------------------------------------------------------------------
@@ -66,10 +67,10 @@ class QuadmanipSB3VecEnv(VecEnv):
         seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else self._next_seed
         seed = _checks.seed("seed", seed)
         self._next_seed = None
-        obs = self._native.reset(seed=seed)
+        self._out = self._native.reset(seed=seed)
         self._reset_seeds()
         self._reset_options()
-        return obs
+        return self._out["obs"]
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = _checks.actions(actions, (self.num_envs, int(self._spec["act_dim"])))
@@ -77,24 +78,10 @@ class QuadmanipSB3VecEnv(VecEnv):
     def step_wait(self):
         if self._actions is None:
             raise errors.InvalidInputError("invalid input `actions`: step_async was not called")
-        obs, rew, term, trunc = self._native.step(self._actions)
+        out = self._out = self._native.step(self._actions)
         self._actions = None
-        dones = term | trunc
-        success, pos, ori = self._native.task_status()
-        infos: list[dict[str, Any]] = [
-            {"is_success": bool(success[i]), "pos_err": float(pos[i]), "ori_err": float(ori[i])}
-            for i in range(self.num_envs)
-        ]
-        if dones.any():
-            final = self._native.final_observations()
-            codes = self._native.termination_codes()
-            stats = self._native.episode_stats()
-            for i in np.flatnonzero(dones):
-                infos[i]["terminal_observation"] = final[i]
-                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                infos[i]["termination_reason"] = TERMINATION_REASONS[codes[i]] if codes[i] >= 0 else None
-                infos[i]["episode_stats"] = {k: float(v) for k, v in zip(EPISODE_FIELDS, stats[i])}
-        return obs, rew.astype(np.float32), dones, infos
+        dones = out["terminated"] | out["truncated"]
+        return out["obs"], out["rewards"].astype(np.float32), dones, _outputs.sb3_infos(out)
 
     def close(self) -> None:
         close = getattr(self._native, "close", None)
@@ -138,8 +125,8 @@ class QuadmanipSB3VecEnv(VecEnv):
         if method_name == "render":
             return [self._native.render(i, *self._size) for i in idx]
         if method_name == "reference_action":
-            ref = self._native.reference_actions()
-            return [ref[i] for i in idx]
+            ref = self._out["reference_action"]
+            return [ref[i].copy() for i in idx]
         raise AttributeError(f"quadmanip envs have no method {method_name!r}")
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
@@ -152,7 +139,12 @@ class QuadmanipSB3VecEnv(VecEnv):
 
     def reference_actions(self) -> np.ndarray:
         """The analytic DOB controller's actions for the current observations."""
-        return self._native.reference_actions()
+        return self._out["reference_action"].copy()
+
+    @property
+    def last_outputs(self) -> dict[str, np.ndarray]:
+        """Every per-step output of the last step or reset (``quadmanip._native.step_columns()``)."""
+        return self._out
 
 
 def make_vec_env(env_id: str = "quadmanip/Reach-v1", num_envs: int = 1, **kwargs: Any) -> QuadmanipSB3VecEnv:
