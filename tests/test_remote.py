@@ -38,14 +38,21 @@ def test_remote_is_bitwise_identical_to_in_process(server):
 def test_remote_errors_are_typed(server, make_server):
     rv = remote.make_vec(server.address, "Reach-v1", num_envs=2)
     rv.reset(seed=0)
-    with pytest.raises(errors.InvalidInputError):
+    with pytest.raises(errors.InvalidInputError):  # refused before it is sent
         rv.step(np.zeros((2, 5), np.float32))
-    with pytest.raises(errors.InvalidInputError, match="actions"):
+    # The server's refusals arrive typed by their google.rpc details, with the field as data.
+    with pytest.raises(errors.InvalidInputError) as e:
+        rv.unwrapped._native.step(np.zeros((2, 5), np.float32))
+    assert e.value.field == "actions.shape"
+    with pytest.raises(errors.InvalidInputError, match="actions") as e:
         rv.step(np.full((2, 6), np.nan, np.float32))
-    with pytest.raises(errors.ConfigError, match="reach.pos_tolx"):
+    assert e.value.field == "actions"
+    with pytest.raises(errors.ConfigError, match="reach.pos_tolx") as e:
         remote.make_vec(server.address, "Reach-v1", reach={"pos_tolx": 1})
-    with pytest.raises(errors.InvalidInputError, match="task"):
+    assert e.value.field == "reach.pos_tolx"
+    with pytest.raises(errors.InvalidInputError, match="task") as e:
         remote.make_vec(server.address, "Fly-v0")
+    assert e.value.field == "task"
     # The session disappears on the server (closed elsewhere, or idle): NOT_FOUND.
     b = rv.unwrapped._native
     b._stub.CloseSession(remote.pb.SessionRef(session_id=b._id))

@@ -24,7 +24,9 @@ use quadmanip_core::env::{ActionMode, EnvConfig};
 use quadmanip_core::output::{STEP_COLUMNS, StepColumn, Values};
 use quadmanip_core::task::TaskKind;
 use tokio_stream::{Stream, StreamExt};
+use tonic::Code;
 use tonic::{Request, Response, Status, Streaming};
+use tonic_types::{ErrorDetails, StatusExt};
 
 /// Generated protocol types and the encoded file descriptor set (for reflection).
 #[allow(missing_docs, clippy::all, clippy::pedantic, clippy::unwrap_used)]
@@ -65,14 +67,63 @@ impl Default for Limits {
     }
 }
 
-/// Core error → gRPC status.
+/// The error domain of the details every status carries.
+pub const ERROR_DOMAIN: &str = "quadmanip.v1";
+
+/// What kind of error a status is, as its `google.rpc.ErrorInfo.reason`: clients tell errors
+/// apart by this, never by the message text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// A configuration value (or a session's construction argument) is wrong.
+    InvalidConfig,
+    /// A call's argument (an action tensor, a seed, an index, …) is wrong.
+    InvalidInput,
+    /// The requested pose cannot be reached.
+    Unreachable,
+    /// The simulation diverged.
+    Diverged,
+}
+
+impl ErrorKind {
+    /// The `ErrorInfo.reason` string.
+    pub fn reason(self) -> &'static str {
+        match self {
+            ErrorKind::InvalidConfig => "INVALID_CONFIG",
+            ErrorKind::InvalidInput => "INVALID_INPUT",
+            ErrorKind::Unreachable => "UNREACHABLE",
+            ErrorKind::Diverged => "DIVERGED",
+        }
+    }
+}
+
+/// An `INVALID_ARGUMENT` status whose details name the offending `field`
+/// (`google.rpc.BadRequest`) and the kind of error (`google.rpc.ErrorInfo`).
+pub fn invalid(kind: ErrorKind, field: &str, message: impl Into<String>) -> Status {
+    let message = message.into();
+    let mut d = ErrorDetails::new();
+    d.set_error_info(kind.reason(), ERROR_DOMAIN, HashMap::new());
+    d.add_bad_request_violation(field, message.clone());
+    Status::with_error_details(Code::InvalidArgument, message, d)
+}
+
+/// Core error → gRPC status, with typed details.
 pub fn status_of(e: Error) -> Status {
-    match e {
-        Error::InvalidInput { .. }
-        | Error::InvalidConfig { .. }
-        | Error::Parse(_)
-        | Error::Unreachable(_) => Status::invalid_argument(e.to_string()),
-        Error::Diverged(_) | Error::Io { .. } => Status::internal(e.to_string()),
+    let msg = e.to_string();
+    match &e {
+        Error::InvalidConfig { field, .. } => invalid(ErrorKind::InvalidConfig, field, msg),
+        Error::Parse(_) => invalid(ErrorKind::InvalidConfig, "config_json", msg),
+        Error::InvalidInput { name, .. } => invalid(ErrorKind::InvalidInput, name, msg),
+        Error::Unreachable(_) => invalid(ErrorKind::Unreachable, "pose", msg),
+        Error::Diverged(_) => Status::with_error_details(
+            Code::Internal,
+            msg,
+            ErrorDetails::with_error_info(
+                ErrorKind::Diverged.reason(),
+                ERROR_DOMAIN,
+                HashMap::new(),
+            ),
+        ),
+        Error::Io { .. } => Status::internal(msg),
     }
 }
 
@@ -112,27 +163,34 @@ fn tensor_f32(shape: &[usize], v: &[f32]) -> Tensor {
 
 /// Decodes a float32 tensor of exactly `shape`; errors name `field`.
 pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Vec<f32>, Status> {
-    let t = t.ok_or_else(|| Status::invalid_argument(format!("{field}: missing")))?;
+    let t =
+        t.ok_or_else(|| invalid(ErrorKind::InvalidInput, field, format!("{field}: missing")))?;
     if t.dtype != "float32" {
-        return Err(Status::invalid_argument(format!(
-            "{field}.dtype: expected float32, got {:?}",
-            t.dtype
-        )));
+        return Err(invalid(
+            ErrorKind::InvalidInput,
+            &format!("{field}.dtype"),
+            format!("{field}.dtype: expected float32, got {:?}", t.dtype),
+        ));
     }
     let want: Vec<u64> = shape.iter().map(|s| *s as u64).collect();
     if t.shape != want {
-        return Err(Status::invalid_argument(format!(
-            "{field}.shape: expected {want:?}, got {:?}",
-            t.shape
-        )));
+        return Err(invalid(
+            ErrorKind::InvalidInput,
+            &format!("{field}.shape"),
+            format!("{field}.shape: expected {want:?}, got {:?}", t.shape),
+        ));
     }
     let n: usize = shape.iter().product();
     if t.data.len() != 4 * n {
-        return Err(Status::invalid_argument(format!(
-            "{field}.data: expected {} bytes for shape {want:?}, got {}",
-            4 * n,
-            t.data.len()
-        )));
+        return Err(invalid(
+            ErrorKind::InvalidInput,
+            &format!("{field}.data"),
+            format!(
+                "{field}.data: expected {} bytes for shape {want:?}, got {}",
+                4 * n,
+                t.data.len()
+            ),
+        ));
     }
     Ok(t.data
         .chunks_exact(4)
@@ -339,7 +397,11 @@ impl EnvService for EnvServer {
         .map_err(status_of)?;
         let n = r.num_envs as usize;
         if n == 0 {
-            return Err(Status::invalid_argument("num_envs: must be at least 1"));
+            return Err(invalid(
+                ErrorKind::InvalidConfig,
+                "num_envs",
+                "num_envs: must be at least 1",
+            ));
         }
         if n > self.limits.max_envs_per_session {
             return Err(Status::resource_exhausted(format!(
@@ -350,8 +412,13 @@ impl EnvService for EnvServer {
         let ov: serde_json::Value = if r.config_json.trim().is_empty() {
             serde_json::json!({})
         } else {
-            serde_json::from_str(&r.config_json)
-                .map_err(|e| Status::invalid_argument(format!("config_json: not JSON: {e}")))?
+            serde_json::from_str(&r.config_json).map_err(|e| {
+                invalid(
+                    ErrorKind::InvalidConfig,
+                    "config_json",
+                    format!("config_json: not JSON: {e}"),
+                )
+            })?
         };
         if lock(&self.sessions).len() >= self.limits.max_sessions {
             return Err(Status::resource_exhausted(format!(
@@ -407,10 +474,11 @@ impl EnvService for EnvServer {
             } else if r.mask.len() == n {
                 r.mask.clone()
             } else {
-                return Err(Status::invalid_argument(format!(
-                    "mask: expected {n} values, got {}",
-                    r.mask.len()
-                )));
+                return Err(invalid(
+                    ErrorKind::InvalidInput,
+                    "mask",
+                    format!("mask: expected {n} values, got {}", r.mask.len()),
+                ));
             };
             s.batch.reset_masked(&mask, r.seed).map_err(status_of)?;
             s.last_used = Instant::now();
@@ -484,7 +552,11 @@ impl EnvService for EnvServer {
         let t = blocking(move || {
             let s = lock(&sess);
             let env = s.batch.env(r.index as usize).ok_or_else(|| {
-                Status::invalid_argument(format!("index: no env {} in the session", r.index))
+                invalid(
+                    ErrorKind::InvalidInput,
+                    "index",
+                    format!("index: no env {} in the session", r.index),
+                )
             })?;
             let (w, h) = (
                 if r.width == 0 { 480 } else { r.width },

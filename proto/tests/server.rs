@@ -150,6 +150,15 @@ async fn remote_steps_are_bitwise_identical_to_in_process() {
     srv.stop().await;
 }
 
+/// The `ErrorInfo.reason` and the first `BadRequest` field of a status.
+fn details(e: &tonic::Status) -> (String, String) {
+    use tonic_types::StatusExt;
+    let info = e.get_details_error_info().expect("ErrorInfo");
+    assert_eq!(info.domain, quadmanip_server::ERROR_DOMAIN);
+    let bad = e.get_details_bad_request().expect("BadRequest");
+    (info.reason, bad.field_violations[0].field.clone())
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_error_has_its_code_and_names_the_field() {
     let limits = Limits {
@@ -198,6 +207,8 @@ async fn every_error_has_its_code_and_names_the_field() {
             "{} should name {field}",
             e.message()
         );
+        // The typed details name the field and the kind; clients need not read the text.
+        assert_eq!(details(&e), ("INVALID_INPUT".into(), field.into()), "{e:?}");
     }
     let e = c
         .create_session(create("Fly-v0", "dob", 1, 0, ""))
@@ -205,11 +216,16 @@ async fn every_error_has_its_code_and_names_the_field() {
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().contains("task"));
+    assert_eq!(details(&e), ("INVALID_INPUT".into(), "task".into()));
     let mut r = create("Reach-v1", "dob", 1, 0, "");
     r.config_json = r#"{"reach": {"pos_tolx": 1}}"#.into();
     let e = c.create_session(r).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().contains("reach.pos_tolx"));
+    assert_eq!(
+        details(&e),
+        ("INVALID_CONFIG".into(), "reach.pos_tolx".into())
+    );
     let e = c
         .reset(ResetRequest {
             session_id: id.clone(),

@@ -11,12 +11,17 @@
 - ``RemoteError`` (``.code``: the gRPC status): a remote call failed — unknown session
   (``NOT_FOUND``), over a server limit (``RESOURCE_EXHAUSTED``); ``AuthenticationError``
   (``UNAUTHENTICATED``); ``ServerUnavailableError`` (also ``ConnectionError``). Invalid
-  arguments sent to a server raise ``ConfigError`` / ``InvalidInputError`` as in-process.
+  arguments sent to a server raise ``ConfigError`` / ``InvalidInputError`` as in-process,
+  chosen by the status's typed details (``google.rpc.ErrorInfo``), with ``.field`` the
+  offending field (``google.rpc.BadRequest``).
 """
 
 
 class QuadmanipError(Exception):
-    """Base class of quadmanip's errors."""
+    """Base class of quadmanip's errors. ``field`` names the offending field or argument where
+    the error came with it as data (errors from a server)."""
+
+    field: str | None = None
 
 
 class ConfigError(QuadmanipError, ValueError):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import os
 import queue
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import grpc
 import numpy as np
@@ -23,7 +23,9 @@ from . import _outputs, errors
 from ._proto.quadmanip.v1 import env_pb2 as pb
 from ._proto.quadmanip.v1 import env_pb2_grpc as pb_grpc
 from .env import QuadmanipVectorEnv, _config_json, _task_id
-from .sb3 import QuadmanipSB3VecEnv
+
+if TYPE_CHECKING:
+    from .sb3 import QuadmanipSB3VecEnv
 
 _DTYPES = {"float32": np.float32, "float64": np.float64, "bool": np.bool_, "int8": np.int8, "uint8": np.uint8}
 MAX_MESSAGE_BYTES = 64 << 20
@@ -42,18 +44,53 @@ def _tensor(a: np.ndarray) -> pb.Tensor:
     return pb.Tensor(dtype="float32", shape=list(a.shape), data=a.tobytes())
 
 
+# google.rpc.ErrorInfo reasons the server sends (quadmanip_server::ErrorKind) → exceptions.
+_KINDS: dict[str, type[errors.QuadmanipError]] = {
+    "INVALID_CONFIG": errors.ConfigError,
+    "INVALID_INPUT": errors.InvalidInputError,
+    "UNREACHABLE": errors.UnreachableError,
+    "DIVERGED": errors.SimulationError,
+}
+
+
+def _details(e: grpc.RpcError) -> tuple[str | None, str | None]:
+    """The ``ErrorInfo.reason`` and the first ``BadRequest`` field of a failed call's
+    ``google.rpc.Status`` details (``grpc-status-details-bin``), if any."""
+    raw = dict(e.trailing_metadata() or ()).get("grpc-status-details-bin")
+    if not raw:
+        return None, None
+    from google.rpc import error_details_pb2, status_pb2
+
+    reason = field = None
+    for d in status_pb2.Status.FromString(raw).details:
+        if d.Is(error_details_pb2.ErrorInfo.DESCRIPTOR):
+            info = error_details_pb2.ErrorInfo()
+            d.Unpack(info)
+            reason = info.reason
+        elif d.Is(error_details_pb2.BadRequest.DESCRIPTOR):
+            bad = error_details_pb2.BadRequest()
+            d.Unpack(bad)
+            if bad.field_violations:
+                field = bad.field_violations[0].field
+    return reason, field
+
+
 def _raise(e: grpc.RpcError) -> None:
+    """Raises the exception of a failed call, chosen by its status code and typed details."""
     code = e.code()
     msg = e.details() or str(code)
-    if code == grpc.StatusCode.INVALID_ARGUMENT:
-        cls = (
-            errors.ConfigError if "configuration" in msg or "config" in msg.split(":")[0] else errors.InvalidInputError
-        )
-        raise cls(msg) from None
     if code == grpc.StatusCode.UNAUTHENTICATED:
         raise errors.AuthenticationError(msg, code.name) from None
     if code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED):
         raise errors.ServerUnavailableError(msg, code.name) from None
+    reason, field = _details(e)
+    cls = _KINDS.get(reason or "")
+    if cls is None and code == grpc.StatusCode.INVALID_ARGUMENT:
+        cls = errors.InvalidInputError
+    if cls is not None:
+        err = cls(msg)
+        err.field = field
+        raise err from None
     raise errors.RemoteError(msg, code.name) from None
 
 
@@ -283,6 +320,8 @@ def make_sb3_vec_env(
         token,
         root_certificates=root_certificates,
     )
+    from .sb3 import QuadmanipSB3VecEnv
+
     return QuadmanipSB3VecEnv(
         task=env_id, num_envs=num_envs, action_mode=action_mode, seed=seed, render_mode=render_mode, _backend=backend
     )
