@@ -174,7 +174,12 @@ impl Sim {
 
     /// The inputs the plant applies at the start of the next step for command `cmd`.
     pub fn applied_inputs(&self, cmd: &Inputs) -> Inputs {
-        let sat = cmd.saturated(&self.model);
+        self.applied_saturated(&cmd.saturated(&self.model))
+    }
+
+    /// [`Sim::applied_inputs`] of a command already within the actuator limits.
+    pub fn applied_saturated(&self, sat: &Inputs) -> Inputs {
+        let sat = *sat;
         if self.model.config.rotors.motor_lag {
             Inputs {
                 rotor: self.thrust,
@@ -187,15 +192,21 @@ impl Sim {
 
     /// Advances one physics step under command `cmd` and external wrench `ext`.
     pub fn step(&mut self, cmd: &Inputs, ext: &Wrench) -> Result<()> {
-        if cmd
+        self.step_saturated(&cmd.saturated(&self.model), ext)
+    }
+
+    /// [`Sim::step`] with a command already within the actuator limits (saturated once by
+    /// the caller, who also reads [`Sim::applied_saturated`]).
+    pub fn step_saturated(&mut self, sat: &Inputs, ext: &Wrench) -> Result<()> {
+        if sat
             .rotor
             .iter()
-            .chain(cmd.joint.iter())
+            .chain(sat.joint.iter())
             .any(|v| !v.is_finite())
         {
             return Err(Error::input("inputs", "contains a non-finite value"));
         }
-        let sat = cmd.saturated(&self.model);
+        let sat = *sat;
         let dt = self.config.dt;
         let lag = self.model.config.rotors.motor_lag;
         let tm = self.model.config.rotors.motor_time_constant;

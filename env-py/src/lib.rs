@@ -594,42 +594,15 @@ impl PyModel {
                     &owned
                 }
             };
-            if u.iter().any(|v| !v.is_finite()) {
-                return Err(input_err("inputs", "contains a non-finite value"));
-            }
-            let t = shape[0];
             // The states are written straight into the (fresh, C-contiguous) result array.
-            let result = PyArray2::<f64>::zeros(py, [t + 1, 17], false);
+            let result = PyArray2::<f64>::zeros(py, [shape[0] + 1, 17], false);
             let mut rw = result.readwrite();
             let out = rw
                 .as_slice_mut()
                 .map_err(|e| input_err("rollout", e.to_string()))?;
             let model = &self.model;
-            py.detach(|| -> Result<(), Error> {
-                out[..17].copy_from_slice(x0.0.as_slice());
-                let mut x = x0;
-                for (k, (row, dst)) in u
-                    .chunks_exact(6)
-                    .zip(out[17..].chunks_exact_mut(17))
-                    .enumerate()
-                {
-                    let uk = inputs_of([row[0], row[1], row[2], row[3], row[4], row[5]])
-                        .saturated(model);
-                    x = dynamics::rk4_step(
-                        model,
-                        payload,
-                        &x,
-                        |_| uk,
-                        &Wrench::default(),
-                        dt,
-                        true,
-                    )
-                    .ok_or_else(|| Error::Diverged(format!("non-finite state at step {k}")))?;
-                    dst.copy_from_slice(x.0.as_slice());
-                }
-                Ok(())
-            })
-            .map_err(py_err)?;
+            py.detach(|| dynamics::rollout(model, payload, &x0, u, dt, out))
+                .map_err(py_err)?;
             drop(rw);
             Ok(result)
         })

@@ -121,3 +121,52 @@ pub fn rk4_step(
     }
     next.is_finite().then_some(next)
 }
+
+/// An RK4 rollout at step `dt` from `x0` under `inputs` (rows of `[F1, F2, F3, F4, τ1, τ2]`,
+/// saturated to the actuator limits, each held for one step): writes the `T + 1` states,
+/// `x0` first, into `out` (`(T + 1) × 17` values). A non-finite input or state is an error
+/// naming the step; `out` then holds the states up to it.
+pub fn rollout(
+    model: &Model,
+    payload_kg: f64,
+    x0: &State,
+    inputs: &[f64],
+    dt: f64,
+    out: &mut [f64],
+) -> crate::error::Result<()> {
+    use crate::error::Error;
+    let t = inputs.len() / 6;
+    if inputs.len() != 6 * t || out.len() != 17 * (t + 1) {
+        return Err(Error::InvalidInput {
+            name: "inputs".into(),
+            reason: format!(
+                "{} inputs and {} output values do not make T x 6 and (T + 1) x 17",
+                inputs.len(),
+                out.len()
+            ),
+        });
+    }
+    if let Some(k) = inputs.iter().position(|v| !v.is_finite()) {
+        return Err(Error::InvalidInput {
+            name: "inputs".into(),
+            reason: format!("non-finite value at step {}, input {}", k / 6, k % 6),
+        });
+    }
+    out[..17].copy_from_slice(x0.0.as_slice());
+    let mut x = *x0;
+    for (k, (row, dst)) in inputs
+        .chunks_exact(6)
+        .zip(out[17..].chunks_exact_mut(17))
+        .enumerate()
+    {
+        let u = Inputs {
+            rotor: [row[0], row[1], row[2], row[3]],
+            joint: [row[4], row[5]],
+        }
+        .saturated(model);
+        x = rk4_step(model, payload_kg, &x, |_| u, &Wrench::default(), dt, true)
+            .ok_or_else(|| Error::Diverged(format!("non-finite state at step {k}")))?;
+        dst.copy_from_slice(x.0.as_slice());
+    }
+    Ok(())
+}

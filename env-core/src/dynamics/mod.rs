@@ -29,7 +29,7 @@ use crate::spatial::{Force, Transform};
 
 pub use crba::{MassParts, bias_forces_paper, crba, crba_parts, crba_with, mass_matrix_paper};
 pub use energy::{kinetic_energy_bodies, mechanical_energy, momentum_world};
-pub use forward::{Derivative, forward_dynamics, rk4_step, state_derivative};
+pub use forward::{Derivative, forward_dynamics, rk4_step, rollout, state_derivative};
 pub use rnea::{rnea, rnea_with};
 
 /// Number of generalised velocities.

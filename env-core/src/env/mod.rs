@@ -551,8 +551,9 @@ impl Env {
                 }
                 v_count += 1;
             }
-            let u = self.delayed(u);
-            let applied_u = self.sim.applied_inputs(&u).to_array();
+            // Saturated once: what the plant applies, for the statistics and the step.
+            let u = self.delayed(u).saturated(&self.model);
+            let applied_u = self.sim.applied_saturated(&u).to_array();
             self.accumulate_inputs(&applied_u);
             self.task.before_physics_step(cfg, t, &self.sim);
             let mut force = self.wind + self.gust;
@@ -564,7 +565,7 @@ impl Env {
                 force_world: force,
                 torque_world: Vector3::zeros(),
             };
-            if self.sim.step(&u, &ext).is_err() {
+            if self.sim.step_saturated(&u, &ext).is_err() {
                 diverged = true;
                 break;
             }
