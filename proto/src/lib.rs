@@ -26,6 +26,7 @@ use quadmanip_core::task::TaskKind;
 use tokio_stream::{Stream, StreamExt};
 use tonic::Code;
 use tonic::{Request, Response, Status, Streaming};
+use subtle::ConstantTimeEq;
 use tonic_types::{ErrorDetails, StatusExt};
 
 /// Generated protocol types and the encoded file descriptor set (for reflection).
@@ -66,6 +67,10 @@ impl Default for Limits {
         }
     }
 }
+
+// Tensors travel as little-endian bytes, copied as they are in memory.
+#[cfg(not(target_endian = "little"))]
+compile_error!("quadmanip-server assumes a little-endian machine (its tensors are little-endian)");
 
 /// The error domain of the details every status carries.
 pub const ERROR_DOMAIN: &str = "quadmanip.v1";
@@ -150,7 +155,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 fn bytes_f32(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    bytemuck::cast_slice(v).to_vec()
 }
 
 fn tensor_f32(shape: &[usize], v: &[f32]) -> Tensor {
@@ -192,10 +197,7 @@ pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Ve
             ),
         ));
     }
-    Ok(t.data
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect())
+    Ok(bytemuck::pod_collect_to_vec(&t.data))
 }
 
 fn autoreset_name(a: AutoReset) -> &'static str {
@@ -242,11 +244,12 @@ fn tensor_of(c: &StepColumn, b: &Batch) -> Tensor {
         .iter()
         .map(|s| *s as u64)
         .collect();
+    // The wire is little-endian, as the machines this serves on.
     let data: Vec<u8> = match c.values(b) {
-        Values::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-        Values::F64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        Values::F32(v) => bytemuck::cast_slice(&v).to_vec(),
+        Values::F64(v) => bytemuck::cast_slice(&v).to_vec(),
         Values::Bool(v) => v.iter().map(|x| u8::from(*x)).collect(),
-        Values::I8(v) => v.iter().map(|x| *x as u8).collect(),
+        Values::I8(v) => bytemuck::cast_slice(&v).to_vec(),
     };
     Tensor {
         dtype: c.dtype.name().into(),
@@ -602,7 +605,7 @@ pub fn token_interceptor(
         match given {
             Some(v)
                 if v.strip_prefix("Bearer ")
-                    .is_some_and(|g| constant_time_eq(g.as_bytes(), t.as_bytes())) =>
+                    .is_some_and(|g| bool::from(g.as_bytes().ct_eq(t.as_bytes()))) =>
             {
                 Ok(req)
             }
@@ -612,10 +615,6 @@ pub fn token_interceptor(
             )),
         }
     }
-}
-
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
 /// A PEM certificate chain and private key for TLS.
