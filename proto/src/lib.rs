@@ -23,10 +23,10 @@ use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::env::{ActionMode, EnvConfig};
 use quadmanip_core::output::{STEP_COLUMNS, StepColumn, Values};
 use quadmanip_core::task::TaskKind;
+use subtle::ConstantTimeEq;
 use tokio_stream::{Stream, StreamExt};
 use tonic::Code;
 use tonic::{Request, Response, Status, Streaming};
-use subtle::ConstantTimeEq;
 use tonic_types::{ErrorDetails, StatusExt};
 
 /// Generated protocol types and the encoded file descriptor set (for reflection).
