@@ -286,8 +286,31 @@ fn unknown_options_are_named() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("body.mass"), "{e}");
-    let ov = serde_json::json!({"reward": {"pos": "high"}});
-    assert!(EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &ov).is_err());
+    // Ill-typed values and removed required fields are named by their path too.
+    for (ov, field) in [
+        (
+            serde_json::json!({"reward": {"pos": "high"}}),
+            "`reward.pos`",
+        ),
+        (
+            serde_json::json!({"actions": {"acc_scale": [1.0, 2.0]}}),
+            "`actions.acc_scale`",
+        ),
+        (serde_json::json!({"noise": null}), "`noise`: is required"),
+        (
+            serde_json::json!({"reach": {"goal": {"offset": null}}}),
+            "`reach.goal.offset`",
+        ),
+    ] {
+        let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &ov)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(field), "{e} should name {field}");
+    }
+    // A null for an optional field restores its default.
+    let ov = serde_json::json!({"actions": {"setpoint_move_time": null}});
+    let c = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &ov).unwrap();
+    assert_eq!(c.actions.setpoint_move_time, None);
     assert!("Fly-v0".parse::<TaskKind>().is_err());
     assert!("torque".parse::<ActionMode>().is_err());
     assert_eq!(

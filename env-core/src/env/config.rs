@@ -359,10 +359,34 @@ impl EnvConfig {
         action_mode: ActionMode,
         overrides: &serde_json::Value,
     ) -> Result<Self> {
+        if !overrides.is_object() {
+            return Err(Error::config("config", "overrides must be an object"));
+        }
         let base = Self::new(task, action_mode);
         let mut v = serde_json::to_value(&base).map_err(|e| Error::Parse(e.to_string()))?;
-        merge(&mut v, overrides, "")?;
-        let cfg: Self = serde_json::from_value(v).map_err(|e| Error::Parse(e.to_string()))?;
+        // RFC 7396 merge patch: objects merge recursively, other values replace.
+        json_patch::merge(&mut v, overrides);
+        // Unknown and ill-typed fields are refused with their path (`reach.pos_tolx`).
+        let cfg: Self = serde_path_to_error::deserialize(v).map_err(|e| {
+            let path = e.path().to_string();
+            let reason = e.into_inner().to_string();
+            if let Some(rest) = reason.strip_prefix("unknown field ") {
+                return Error::config(path, format!("unknown option {rest}"));
+            }
+            // A null removes a field in a merge patch; only optional fields may go.
+            if let Some(name) = reason
+                .strip_prefix("missing field `")
+                .and_then(|r| r.strip_suffix('`'))
+            {
+                let field = if path == "." {
+                    name.to_string()
+                } else {
+                    format!("{path}.{name}")
+                };
+                return Error::config(field, "is required (null removes a field)");
+            }
+            Error::config(path, reason)
+        })?;
         if cfg.task != task || cfg.action_mode != action_mode {
             return Err(Error::config(
                 "task",
@@ -607,38 +631,6 @@ impl EnvConfig {
             }
         }
         Ok(())
-    }
-}
-
-fn merge(base: &mut serde_json::Value, over: &serde_json::Value, path: &str) -> Result<()> {
-    use serde_json::Value;
-    match (base, over) {
-        (Value::Object(b), Value::Object(o)) => {
-            for (k, v) in o {
-                let p = if path.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{path}.{k}")
-                };
-                match b.get_mut(k) {
-                    Some(slot) if slot.is_object() && v.is_object() => merge(slot, v, &p)?,
-                    Some(slot) => *slot = v.clone(),
-                    None => {
-                        let known: Vec<&String> = b.keys().collect();
-                        return Err(Error::config(
-                            p,
-                            format!("unknown option (known here: {known:?})"),
-                        ));
-                    }
-                }
-            }
-            Ok(())
-        }
-        (_, _) if path.is_empty() => Err(Error::config("config", "overrides must be an object")),
-        (b, o) => {
-            *b = o.clone();
-            Ok(())
-        }
     }
 }
 
