@@ -104,6 +104,19 @@ pub fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
     c.clamp(-1.0, 1.0).acos()
 }
 
+/// Where each controlled coordinate `ζ = [X, Y, Z, ψ, θ1, θ2]` sits in the paper
+/// coordinates `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]` (the one list of it).
+pub const ZETA_INDEX: [usize; 6] = [0, 1, 2, 5, 6, 7];
+
+/// Where the attitude channels `σ = [θ, φ]` of the DOB (eqs. 24–33) sit in `q`.
+pub const SIGMA_INDEX: [usize; 2] = [4, 3];
+
+/// `ζ` of paper coordinates (or of their velocities).
+#[inline]
+pub fn zeta_of(q: &[f64; 8]) -> [f64; 6] {
+    ZETA_INDEX.map(|i| q[i])
+}
+
 /// Wraps an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{Controller, ControllerKind, DobGains, DobOutput, FmrlcGains, ZetaTrajectory};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
-use crate::kinematics::{EePose, IkOptions, Pose, euler_zyx, ik, rotation_angle};
+use crate::kinematics::{EePose, IkOptions, Pose, euler_zyx, ik, rotation_angle, zeta_of};
 use crate::model::Model;
 use crate::rng::Rng;
 use crate::sim::{Sim, SimConfig};
@@ -452,7 +452,7 @@ pub fn run_controller(
     let mut q_meas = measure(sim.state(), &mut rng);
     let mut ctrl = Controller::new(kind, dob_gains, fmrlc_gains, &model, &q_meas, 0.0)?;
     let z0 = x0.q_paper();
-    let mut traj = ZetaTrajectory::hold([z0[0], z0[1], z0[2], z0[5], z0[6], z0[7]]);
+    let mut traj = ZetaTrajectory::hold(zeta_of(&z0));
     let ctrl_dt = cfg.dt * f64::from(cfg.control_every);
 
     let mut log = Vec::new();

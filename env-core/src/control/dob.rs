@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::mixer::mix;
 use crate::dynamics::{GenVec, Inputs, crba::paper_velocity_jacobian, rnea};
 use crate::error::{Error, Result};
-use crate::kinematics::{rot_zyx, wrap_angle};
+use crate::kinematics::{SIGMA_INDEX, ZETA_INDEX, rot_zyx, wrap_angle};
 use crate::model::Model;
 
 /// Gains of the DOB controller. ζ arrays are `[X, Y, Z, ψ, θ1, θ2]`, σ arrays `[θ, φ]`.
@@ -312,7 +312,7 @@ impl DobController {
         let gl = gravity_load_paper(model, payload_kg, q_meas);
         let zeta = channels_at_rest(
             [&gains.mn_zeta, &gains.g_zeta, &gains.gv_zeta],
-            [0, 1, 2, 5, 6, 7],
+            ZETA_INDEX,
             q_meas,
             &gl,
         );
@@ -406,7 +406,7 @@ pub(crate) fn sigma_channels(
 ) -> [DobChannel; 2] {
     channels_at_rest(
         [&gains.mn_sigma, &gains.g_sigma, &gains.gv_sigma],
-        [4, 3],
+        SIGMA_INDEX,
         q_meas,
         gl,
     )

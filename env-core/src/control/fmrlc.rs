@@ -35,7 +35,7 @@ use super::dob::{
     sigma_loop_and_mix, unwrapped_zeta,
 };
 use crate::error::{Error, Result};
-use crate::kinematics::wrap_angle;
+use crate::kinematics::{ZETA_INDEX, wrap_angle};
 use crate::model::Model;
 
 /// Largest number of membership functions per input.
@@ -301,8 +301,7 @@ impl FmrlcController {
         if q_meas.iter().any(|v| !v.is_finite()) {
             return Err(Error::input("q_meas", "contains a non-finite value"));
         }
-        let zi = [0usize, 1, 2, 5, 6, 7];
-        let zeta = std::array::from_fn(|k| FmrlcChannel::new(&gains, k, q_meas[zi[k]]));
+        let zeta = std::array::from_fn(|k| FmrlcChannel::new(&gains, k, q_meas[ZETA_INDEX[k]]));
         let gl = gravity_load_paper(model, 0.0, q_meas);
         let sigma = sigma_channels(&gains.sigma, q_meas, &gl);
         Ok(Self {
@@ -339,7 +338,6 @@ impl FmrlcController {
     ) -> DobOutput {
         let zeta = unwrapped_zeta(&mut self.psi_unwrapped, q_meas);
         let gl = gravity_load_paper(model, 0.0, q_meas);
-        let gi = [0usize, 1, 2, 5, 6, 7];
         let mut qdd = [0.0; 6];
         let mut tau_zeta = [0.0; 6];
         for k in 0..6 {
@@ -349,7 +347,7 @@ impl FmrlcController {
                 e = wrap_angle(e);
             }
             qdd[k] = self.zeta[k].step(r, zeta[k], e, dt);
-            tau_zeta[k] = self.zeta[k].mn * qdd[k] + gl[gi[k]];
+            tau_zeta[k] = self.zeta[k].mn * qdd[k] + gl[ZETA_INDEX[k]];
         }
         let mut out = sigma_loop_and_mix(
             &self.gains.sigma,

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::DobGains;
 use crate::dynamics::mass_matrix_paper;
+use crate::kinematics::ZETA_INDEX;
 use crate::model::Model;
 
 /// Eq. (33) for one channel.
@@ -47,11 +48,10 @@ pub fn eq33_check(
     // (name, index in q, mn, kp, kd, g, gv)
     let mut channels = Vec::new();
     let zeta_names = ["X", "Y", "Z", "psi", "theta1", "theta2"];
-    let zeta_idx = [0usize, 1, 2, 5, 6, 7];
     for k in 0..6 {
         channels.push((
             zeta_names[k],
-            zeta_idx[k],
+            ZETA_INDEX[k],
             gains.mn_zeta[k],
             gains.kp_zeta[k],
             gains.kd_zeta[k],

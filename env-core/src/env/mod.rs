@@ -66,7 +66,7 @@ use nalgebra::{Rotation3, Vector3};
 use crate::control::{Controller, ControllerKind, ZetaTrajectory};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
-use crate::kinematics::{Pose, fk, rotation_angle};
+use crate::kinematics::{Pose, fk, rotation_angle, zeta_of};
 use crate::model::Model;
 use crate::rng::Rng;
 use crate::scenario::Schedule;
@@ -253,7 +253,7 @@ impl Env {
             &q0,
             0.0,
         )?;
-        let hold = ZetaTrajectory::hold([q0[0], q0[1], q0[2], q0[5], q0[6], q0[7]]);
+        let hold = ZetaTrajectory::hold(zeta_of(&q0));
         let stream = shared.config.seed_stream;
         // A placeholder until the reset below draws the first episode.
         let (_, task) = TaskState::reset(&shared.config, &model, &mut Rng::new(0, 0));
@@ -422,7 +422,7 @@ impl Env {
         self.queue = [[0.0; MAX_ACT]; MAX_LATENCY + 1];
         self.task = task;
         let z0 = x0.q_paper();
-        let zeta0 = [z0[0], z0[1], z0[2], z0[5], z0[6], z0[7]];
+        let zeta0 = zeta_of(&z0);
         self.planner = self.task.plan(cfg, zeta0);
         self.inner = ZetaTrajectory::hold(zeta0);
         self.setpoint = [f64::NAN; 6];

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Env;
 use super::config::{ActionMode, MAX_ACT};
-use crate::kinematics::fk;
+use crate::kinematics::{fk, zeta_of};
 
 /// What the reference policy's work costs per agent step ([`Env::reference_cost`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -133,8 +133,8 @@ impl Env {
                 // estimates over the control period (what the agent observes).
                 let q = &self.q_obs;
                 let v = &self.v_obs;
-                let zeta = [q[0], q[1], q[2], q[5], q[6], q[7]];
-                let v = [v[0], v[1], v[2], v[5], v[6], v[7]];
+                let zeta = zeta_of(q);
+                let v = zeta_of(v);
                 for k in 0..6 {
                     let mut e = reference.0[k] - zeta[k];
                     if k == 3 {

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::ActionMode;
 use super::config::EnvConfig;
-use crate::kinematics::{Pose, wrap_angle};
+use crate::kinematics::{Pose, wrap_angle, zeta_of};
 use crate::task::TaskKind;
 
 /// What the observation is computed from at a step boundary: the control period's
@@ -70,11 +70,6 @@ const fn e(
         flag: false,
         value,
     }
-}
-
-/// ζ of measured paper coordinates.
-fn zeta(q: &[f64; 8]) -> [f64; 6] {
-    [q[0], q[1], q[2], q[5], q[6], q[7]]
 }
 
 // Bounds: the arena (episodes end at its faces; 1 m margin for the measurement noise and the
@@ -267,37 +262,37 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
         "dX_goal_q",
         "goal in ζ space (its IK, eqs. 6–13) − measured ζ (m, rad; ψ wrapped)",
         REACH,
-        |m| m.goal_zeta[0] - zeta(&m.q)[0],
+        |m| m.goal_zeta[0] - zeta_of(&m.q)[0],
     ),
     e(
         "dY_goal_q",
         "goal in ζ space − measured ζ (m)",
         REACH,
-        |m| m.goal_zeta[1] - zeta(&m.q)[1],
+        |m| m.goal_zeta[1] - zeta_of(&m.q)[1],
     ),
     e(
         "dZ_goal_q",
         "goal in ζ space − measured ζ (m)",
         REACH,
-        |m| m.goal_zeta[2] - zeta(&m.q)[2],
+        |m| m.goal_zeta[2] - zeta_of(&m.q)[2],
     ),
     e(
         "dpsi_goal_q",
         "goal in ζ space − measured ζ (rad, wrapped)",
         ROT_VEC,
-        |m| wrap_angle(m.goal_zeta[3] - zeta(&m.q)[3]),
+        |m| wrap_angle(m.goal_zeta[3] - zeta_of(&m.q)[3]),
     ),
     e(
         "dtheta1_goal_q",
         "goal in ζ space − measured ζ (rad)",
         |_| 4.0 * PI,
-        |m| m.goal_zeta[4] - zeta(&m.q)[4],
+        |m| m.goal_zeta[4] - zeta_of(&m.q)[4],
     ),
     e(
         "dtheta2_goal_q",
         "goal in ζ space − measured ζ (rad)",
         |_| 4.0 * PI,
-        |m| m.goal_zeta[5] - zeta(&m.q)[5],
+        |m| m.goal_zeta[5] - zeta_of(&m.q)[5],
     ),
 ];
 
