@@ -20,7 +20,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Env, EnvConfig, EnvShared, EnvSpec, EpisodeStats, StepInfo};
+use crate::env::{Env, EnvConfig, EnvData, EnvShared, EnvSpec, EpisodeStats, StepInfo};
 use crate::error::{Error, Result};
 
 /// Auto-reset mode.
@@ -54,7 +54,7 @@ impl std::str::FromStr for AutoReset {
 }
 
 /// Per-env slots of one batch step (kept apart so rayon can fill them in parallel).
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 struct Slot {
     info: StepInfo,
     needs_reset: bool,
@@ -68,18 +68,97 @@ pub struct Batch {
     shared: Arc<EnvShared>,
     envs: Vec<Env>,
     slots: Vec<Slot>,
-    obs: Vec<f32>,
-    final_obs: Vec<f32>,
-    rewards: Vec<f64>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    reference: Vec<f32>,
+    buf: Buffers,
     autoreset: AutoReset,
     pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 /// Largest batch.
 pub const MAX_ENVS: usize = 1 << 20;
+
+/// The first bytes of [`Batch::state`].
+const STATE_MAGIC: &[u8; 8] = b"QMSTATE\0";
+/// The layout of [`Batch::state`]'s payload: bumped whenever what it holds changes.
+const STATE_FORMAT: u32 = 1;
+
+/// What [`Batch::state`] holds (postcard-encoded after the magic, format and checksum).
+#[derive(Serialize, Deserialize)]
+struct SavedBatch {
+    config: EnvConfig,
+    autoreset: AutoReset,
+    envs: Vec<EnvData>,
+    slots: Vec<Slot>,
+    buf: Buffers,
+}
+
+/// The batch's output buffers (row-major, env-major; see the module docs).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Buffers {
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    reference: Vec<f32>,
+}
+
+impl Buffers {
+    fn new(n: usize, od: usize, ad: usize) -> Self {
+        Self {
+            obs: vec![0.0; n * od],
+            final_obs: vec![0.0; n * od],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            reference: vec![0.0; n * ad],
+        }
+    }
+
+    /// Whether the buffers are sized for `n` envs of these dimensions.
+    fn fits(&self, n: usize, od: usize, ad: usize) -> bool {
+        self.obs.len() == n * od
+            && self.final_obs.len() == n * od
+            && self.rewards.len() == n
+            && self.terminated.len() == n
+            && self.truncated.len() == n
+            && self.reference.len() == n * ad
+    }
+}
+
+/// 64-bit FNV-1a, to tell a damaged state from a valid one.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+fn decode_state(state: &[u8]) -> Result<SavedBatch> {
+    let bad = |why: String| Error::input("state", why);
+    let Some((head, payload)) = state.split_at_checked(20) else {
+        return Err(bad(format!(
+            "is {} bytes, too short to be a state",
+            state.len()
+        )));
+    };
+    if &head[..8] != STATE_MAGIC {
+        return Err(bad("is not a quadmanip state (no QMSTATE header)".into()));
+    }
+    let format = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
+    if format != STATE_FORMAT {
+        return Err(bad(format!(
+            "has format {format}; this build reads format {STATE_FORMAT}"
+        )));
+    }
+    let mut sum = [0u8; 8];
+    sum.copy_from_slice(&head[12..20]);
+    if u64::from_le_bytes(sum) != fnv1a(payload) {
+        return Err(bad("is damaged (checksum mismatch)".into()));
+    }
+    let saved: SavedBatch =
+        postcard::from_bytes(payload).map_err(|e| bad(format!("cannot be decoded: {e}")))?;
+    saved.config.validate()?;
+    Ok(saved)
+}
 
 impl Batch {
     /// `num_envs` envs of `config`, seeded with `seed`, stepped on `pool` (or rayon's global
@@ -105,12 +184,7 @@ impl Batch {
         let ad = shared.spec.act_dim;
         let mut b = Self {
             slots: vec![Slot::default(); num_envs],
-            obs: vec![0.0; num_envs * od],
-            final_obs: vec![0.0; num_envs * od],
-            rewards: vec![0.0; num_envs],
-            terminated: vec![false; num_envs],
-            truncated: vec![false; num_envs],
-            reference: vec![0.0; num_envs * ad],
+            buf: Buffers::new(num_envs, od, ad),
             envs,
             shared,
             autoreset,
@@ -118,6 +192,98 @@ impl Batch {
         };
         b.refresh_outputs();
         Ok(b)
+    }
+
+    /// The whole batch as bytes: configuration, every env's state (plant, simulator,
+    /// controllers, generators, task, statistics), the auto-reset bookkeeping and the last
+    /// outputs. [`Batch::from_state`] or [`Batch::set_state`] continue from it bit for bit:
+    /// the same actions give the same rollout. A state is trusted input, like a pickle; it is
+    /// checked (format, checksum, configuration) but not sandboxed.
+    pub fn state(&self) -> Vec<u8> {
+        let saved = SavedBatch {
+            config: self.shared.config.clone(),
+            autoreset: self.autoreset,
+            envs: self.envs.iter().map(|e| e.data().clone()).collect(),
+            slots: self.slots.clone(),
+            buf: self.buf.clone(),
+        };
+        // Serialising plain data into a Vec cannot fail.
+        let payload = postcard::to_stdvec(&saved).unwrap_or_default();
+        let mut out = Vec::with_capacity(payload.len() + 20);
+        out.extend_from_slice(STATE_MAGIC);
+        out.extend_from_slice(&STATE_FORMAT.to_le_bytes());
+        out.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+        out.extend_from_slice(&payload);
+        out
+    }
+
+    /// A batch continuing from [`Batch::state`], stepped on `pool`.
+    pub fn from_state(state: &[u8], pool: Option<Arc<rayon::ThreadPool>>) -> Result<Self> {
+        let saved = decode_state(state)?;
+        let shared = EnvShared::new(saved.config.clone())?;
+        Self::restore(shared, saved, pool)
+    }
+
+    /// Continues from [`Batch::state`] of a batch with the same configuration and size;
+    /// on an error this batch is unchanged.
+    pub fn set_state(&mut self, state: &[u8]) -> Result<()> {
+        let saved = decode_state(state)?;
+        if saved.config != self.shared.config {
+            return Err(Error::input(
+                "state",
+                "was saved from another configuration (use from_state to rebuild it)",
+            ));
+        }
+        if saved.envs.len() != self.envs.len() {
+            return Err(Error::input(
+                "state",
+                format!(
+                    "holds {} envs, this batch has {}",
+                    saved.envs.len(),
+                    self.envs.len()
+                ),
+            ));
+        }
+        *self = Self::restore(self.shared.clone(), saved, self.pool.clone())?;
+        Ok(())
+    }
+
+    fn restore(
+        shared: Arc<EnvShared>,
+        saved: SavedBatch,
+        pool: Option<Arc<rayon::ThreadPool>>,
+    ) -> Result<Self> {
+        let n = saved.envs.len();
+        let (od, ad) = (shared.spec.obs_dim, shared.spec.act_dim);
+        let sizes_ok = n > 0
+            && n <= MAX_ENVS
+            && saved.slots.len() == n
+            && saved.buf.fits(n, od, ad);
+        if !sizes_ok {
+            return Err(Error::input(
+                "state",
+                "buffers do not match its configuration",
+            ));
+        }
+        let envs = saved
+            .envs
+            .into_iter()
+            .enumerate()
+            .map(|(i, d)| Env::from_data(shared.clone(), i as u64, d))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            shared,
+            envs,
+            slots: saved.slots,
+            buf: saved.buf,
+            autoreset: saved.autoreset,
+            pool,
+        })
+    }
+
+    /// Threads of this batch's own pool (`None`: rayon's global pool).
+    pub fn threads(&self) -> Option<usize> {
+        self.pool.as_ref().map(|p| p.current_num_threads())
     }
 
     /// A rayon pool of `threads` threads (deterministic results do not depend on it).
@@ -155,11 +321,11 @@ impl Batch {
     }
     /// Observations `[N × obs_dim]`.
     pub fn observations(&self) -> &[f32] {
-        &self.obs
+        &self.buf.obs
     }
     /// Final observations of envs that ended in the last step (same-step mode).
     pub fn final_observations(&self) -> &[f32] {
-        &self.final_obs
+        &self.buf.final_obs
     }
     /// Which envs have a final observation from the last step.
     pub fn has_final(&self, i: usize) -> bool {
@@ -167,19 +333,19 @@ impl Batch {
     }
     /// Rewards of the last step.
     pub fn rewards(&self) -> &[f64] {
-        &self.rewards
+        &self.buf.rewards
     }
     /// Terminated flags of the last step.
     pub fn terminated(&self) -> &[bool] {
-        &self.terminated
+        &self.buf.terminated
     }
     /// Truncated flags of the last step.
     pub fn truncated(&self) -> &[bool] {
-        &self.truncated
+        &self.buf.truncated
     }
     /// Reference actions for the current observations `[N × act_dim]`.
     pub fn reference_actions(&self) -> &[f32] {
-        &self.reference
+        &self.buf.reference
     }
     /// Info of env `i` from the last step.
     pub fn info(&self, i: usize) -> Option<&StepInfo> {
@@ -213,8 +379,8 @@ impl Batch {
         let od = self.shared.spec.obs_dim;
         let ad = self.shared.spec.act_dim;
         let envs = &self.envs;
-        let obs = &mut self.obs;
-        let reference = &mut self.reference;
+        let obs = &mut self.buf.obs;
+        let reference = &mut self.buf.reference;
         let min_len = min_len(&self.pool, envs.len());
         in_pool(&self.pool, envs.len(), || {
             envs.par_iter()
@@ -250,9 +416,9 @@ impl Batch {
         })?;
         for (i, m) in mask.iter().enumerate() {
             if *m {
-                self.rewards[i] = 0.0;
-                self.terminated[i] = false;
-                self.truncated[i] = false;
+                self.buf.rewards[i] = 0.0;
+                self.buf.terminated[i] = false;
+                self.buf.truncated[i] = false;
             }
         }
         self.refresh_outputs();
@@ -299,9 +465,9 @@ impl Batch {
         let mode = self.autoreset;
         let envs = &mut self.envs;
         let slots = &mut self.slots;
-        let obs = &mut self.obs;
-        let fin = &mut self.final_obs;
-        let reference = &mut self.reference;
+        let obs = &mut self.buf.obs;
+        let fin = &mut self.buf.final_obs;
+        let reference = &mut self.buf.reference;
         let ml = min_len(&self.pool, n);
         in_pool(&self.pool, n, || {
             envs.par_iter_mut()
@@ -341,9 +507,9 @@ impl Batch {
                 })
         });
         for (i, s) in self.slots.iter().enumerate() {
-            self.rewards[i] = s.info.reward;
-            self.terminated[i] = s.info.termination.is_some();
-            self.truncated[i] = s.info.truncated;
+            self.buf.rewards[i] = s.info.reward;
+            self.buf.terminated[i] = s.info.termination.is_some();
+            self.buf.truncated[i] = s.info.truncated;
         }
         Ok(())
     }

@@ -21,7 +21,7 @@ use crate::model::Model;
 use crate::spatial::{rot_x, rot_y, rot_z};
 
 /// A rigid pose: rotation (columns = axes of the moving frame in {I}) and position.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Pose {
     /// Rotation matrix.
     pub rot: Matrix3<f64>,

@@ -638,3 +638,24 @@ mod tests {
         assert!(PlantConfig::preset("nope").is_err());
     }
 }
+
+/// Serde for a shared model as its [`PlantConfig`]: the model is derived from the
+/// configuration alone ([`Model::new`] is deterministic), so it is rebuilt bit for bit.
+pub(crate) mod arc_by_config {
+    use std::sync::Arc;
+
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::{Model, PlantConfig};
+
+    pub(crate) fn serialize<S: Serializer>(model: &Arc<Model>, s: S) -> Result<S::Ok, S::Error> {
+        model.config.serialize(s)
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Arc<Model>, D::Error> {
+        let config = PlantConfig::deserialize(d)?;
+        Model::new(config)
+            .map(Arc::new)
+            .map_err(serde::de::Error::custom)
+    }
+}

@@ -4,7 +4,7 @@
 //! and thread count.
 
 /// xoshiro256++ generator (Blackman & Vigna).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Rng {
     s: [u64; 4],
     spare_normal: Option<u64>,

@@ -90,8 +90,9 @@ impl SimConfig {
 }
 
 /// One simulated QMS.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Sim {
+    #[serde(with = "crate::model::arc_by_config")]
     model: Arc<Model>,
     config: SimConfig,
     state: State,

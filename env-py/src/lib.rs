@@ -22,7 +22,7 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyType};
+use pyo3::types::{PyBytes, PyDict, PyType};
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
 use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats};
@@ -30,6 +30,9 @@ use quadmanip_core::kinematics::{IkOptions, Pose, fk, ik};
 use quadmanip_core::output::{STEP_COLUMNS, Values};
 use quadmanip_core::task::TaskKind;
 use quadmanip_core::{Error, Model, PlantConfig};
+
+/// What `__reduce__` returns: the constructor and its arguments (state bytes, threads).
+type Reduced<'py> = (Bound<'py, PyAny>, (Bound<'py, PyBytes>, Option<usize>));
 
 /// Converts a core error into the matching `quadmanip.errors` exception.
 fn py_err(e: Error) -> PyErr {
@@ -169,6 +172,11 @@ impl PyVecEnv {
     fn num_envs(&self) -> usize {
         self.batch.len()
     }
+    /// Threads of this batch's own pool (None: the global pool).
+    #[getter]
+    fn threads(&self) -> Option<usize> {
+        self.batch.threads()
+    }
     /// Observation length.
     #[getter]
     fn obs_dim(&self) -> usize {
@@ -248,6 +256,47 @@ impl PyVecEnv {
             .map_err(py_err)?;
             outputs(py, &self.batch)
         })
+    }
+
+    /// The whole batch as bytes (`Batch::state`: configuration, every env's state, the
+    /// auto-reset bookkeeping, the last outputs); `set_state` or `from_state` continue from
+    /// it bit for bit. Pickling and copying go through it.
+    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        let batch = &self.batch;
+        let state = py.detach(|| batch.state());
+        PyBytes::new(py, &state)
+    }
+
+    /// Continues from `get_state()` of a batch with the same configuration and size.
+    fn set_state(&mut self, py: Python<'_>, state: &[u8]) -> PyResult<()> {
+        guarded(|| {
+            let batch = &mut self.batch;
+            py.detach(|| batch.set_state(state)).map_err(py_err)
+        })
+    }
+
+    /// A batch continuing from `get_state()`, on its own pool of `threads` threads.
+    #[staticmethod]
+    #[pyo3(signature = (state, threads = None))]
+    fn from_state(py: Python<'_>, state: &[u8], threads: Option<usize>) -> PyResult<Self> {
+        guarded(|| {
+            let pool = threads
+                .map(Batch::thread_pool)
+                .transpose()
+                .map_err(py_err)?;
+            let batch = py
+                .detach(|| Batch::from_state(state, pool))
+                .map_err(py_err)?;
+            Ok(Self { batch })
+        })
+    }
+
+    /// Pickling (and `copy`/`deepcopy`): rebuilt by `from_state` from `get_state()`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
+        let py = slf.py();
+        let this = slf.borrow();
+        let from_state = slf.get_type().getattr("from_state")?;
+        Ok((from_state, (this.get_state(py), this.batch.threads())))
     }
 
     /// Every per-step output of the last step (or reset), as `step` returns them.

@@ -189,7 +189,7 @@ impl DobGains {
 }
 
 /// One DOB channel: velocity filter, inner DOB loop (eqs. 18–21) and its state.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DobChannel {
     /// Nominal inertia.
     pub mn: f64,
@@ -275,7 +275,7 @@ pub struct DobOutput {
 }
 
 /// The full DOB controller: ζ and σ loops, eq. (17) and the mixer.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DobController {
     /// Gains in use.
     pub gains: DobGains,

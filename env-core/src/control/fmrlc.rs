@@ -183,9 +183,10 @@ fn active_rules(x: f64, y: f64, n: usize) -> [(usize, f64); 4] {
 }
 
 /// One FMRLC channel (see the module docs).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FmrlcChannel {
     n: usize,
+    #[serde(with = "serde_big_array::BigArray")]
     centres: [f64; MAX_SETS * MAX_SETS],
     ge: f64,
     gc: f64,
@@ -284,7 +285,7 @@ impl FmrlcChannel {
 }
 
 /// The FMRLC controller: six ζ channels, then the DOB's σ loop and mixer.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FmrlcController {
     /// Gains in use.
     pub gains: FmrlcGains,

@@ -66,7 +66,7 @@ impl std::str::FromStr for ControllerKind {
 /// A reference-tracking controller of either kind, with one interface. The DOB stays inline
 /// (it is the hot path of every env); the FMRLC's rule bases (~6 KiB) live on the heap.
 #[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Controller {
     /// DOB.
     Dob(DobController),

@@ -6,7 +6,7 @@
 //! acceleration are continuous, so the reference is jerk-bounded at the set points.
 
 /// A scalar quintic segment.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Quintic {
     /// Start value.
     pub q0: f64,
@@ -60,7 +60,7 @@ impl Quintic {
 }
 
 /// Six independent quintics, one per ζ = `[X, Y, Z, ψ, θ1, θ2]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ZetaTrajectory {
     /// The channels.
     pub channels: [Quintic; 6],

@@ -46,7 +46,7 @@ pub type MassMatrix = SMatrix<f64, NV, NV>;
 /// `[X, Y, Z, qw, qx, qy, qz, θ1, θ2, vX, vY, vZ, ωx, ωy, ωz, θ̇1, θ̇2]`
 /// (world position and velocity, Hamilton unit quaternion body → world, body angular
 /// velocity, joint angles and rates).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct State(pub SVector<f64, NX>);
 
 impl State {
@@ -176,7 +176,7 @@ impl State {
 }
 
 /// Actuator inputs: rotor thrusts `F1..F4` (N) and joint motor torques `τ_m1, τ_m2` (N·m).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Inputs {
     /// Rotor thrusts along +z_B.
     pub rotor: [f64; 4],

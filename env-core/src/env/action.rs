@@ -15,7 +15,7 @@ impl Env {
 
     pub(super) fn setpoint_box(&self) -> ([f64; 6], [f64; 6]) {
         let l = &self.shared.config.limits;
-        let j = &self.model.config.joints;
+        let j = &self.data.model.config.joints;
         let mid = |r: [f64; 2]| 0.5 * (r[0] + r[1]);
         let half = |r: [f64; 2]| 0.5 * (r[1] - r[0]);
         (
@@ -39,8 +39,8 @@ impl Env {
     }
 
     pub(super) fn decode_motor(&self, a: &[f64]) -> Inputs {
-        let r = &self.model.config.rotors;
-        let tl = self.model.config.joints.torque_limit;
+        let r = &self.data.model.config.rotors;
+        let tl = self.data.model.config.joints.torque_limit;
         Inputs {
             rotor: std::array::from_fn(|i| {
                 r.thrust_min + 0.5 * (a[i] + 1.0) * (r.thrust_max - r.thrust_min)
@@ -52,11 +52,11 @@ impl Env {
     /// The command that reaches the plant now: `cmd` itself, or with an input delay the one
     /// given that many physics steps ago.
     pub(super) fn delayed(&mut self, cmd: Inputs) -> Inputs {
-        if self.delay.is_empty() {
+        if self.data.delay.is_empty() {
             return cmd;
         }
-        let out = std::mem::replace(&mut self.delay[self.delay_head], cmd);
-        self.delay_head = (self.delay_head + 1) % self.delay.len();
+        let out = std::mem::replace(&mut self.data.delay[self.data.delay_head], cmd);
+        self.data.delay_head = (self.data.delay_head + 1) % self.data.delay.len();
         out
     }
 }

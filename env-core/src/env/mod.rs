@@ -61,6 +61,8 @@ use stats::Accum;
 
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use nalgebra::{Rotation3, Vector3};
 
 use crate::control::{Controller, ControllerKind, ZetaTrajectory};
@@ -74,7 +76,7 @@ use crate::sim::{Sim, SimConfig};
 use crate::task::{StepCtx, TaskKind, TaskState, draw};
 
 /// What one agent step produced besides observation and reward.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct StepInfo {
     /// Reward terms in [`REWARD_TERMS`] order.
     pub reward_terms: RewardTerms,
@@ -180,11 +182,21 @@ impl EnvShared {
     }
 }
 
-/// One environment.
+/// One environment: the batch's shared, read-only part ([`EnvShared`], Pinocchio's model)
+/// and everything a step changes ([`EnvData`], its data).
 #[derive(Debug, Clone)]
 pub struct Env {
     shared: Arc<EnvShared>,
     index: u64,
+    data: EnvData,
+}
+
+/// Everything of an [`Env`] that a step or a reset changes: what [`Env::state`] saves and
+/// [`Env::set_state`] restores, bit for bit.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct EnvData {
+    /// This episode's plant (randomised, or the nominal one).
+    #[serde(with = "crate::model::arc_by_config")]
     model: Arc<Model>,
     sim: Sim,
     ctrl: Controller,
@@ -258,41 +270,77 @@ impl Env {
         // A placeholder until the reset below draws the first episode.
         let (_, task) = TaskState::reset(&shared.config, &model, &mut Rng::new(0, 0));
         let mut env = Self {
-            model,
-            sim,
-            ctrl,
-            planner: hold,
-            inner: hold,
-            setpoint: hold.end(),
-            noise_rng: Rng::derive(seed, 2 * index, stream.episode_domain()),
-            task_rng: Rng::derive(seed, 2 * index + 1, stream.episode_domain()),
-            dist_rng: Rng::derive(seed, 2 * index, stream.disturbance_domain()),
-            noise_std: 0.0,
-            q_meas: q0,
-            q_obs: q0,
-            v_obs: [0.0; 8],
-            task_payload: 0.0,
-            extra_payload: 0.0,
-            wind_mean: Vector3::zeros(),
-            wind_gust: Vector3::zeros(),
-            delay: Vec::new(),
-            delay_head: 0,
-            phys_step: 0,
-            steps: 0,
-            prev_action: [0.0; MAX_ACT],
-            latency: 0,
-            queue: [[0.0; MAX_ACT]; MAX_LATENCY + 1],
-            wind: Vector3::zeros(),
-            gust: Vector3::zeros(),
-            task,
-            success: false,
-            acc: Accum::default(),
-            ref_action: [0.0; MAX_ACT],
+            data: EnvData {
+                model,
+                sim,
+                ctrl,
+                planner: hold,
+                inner: hold,
+                setpoint: hold.end(),
+                noise_rng: Rng::derive(seed, 2 * index, stream.episode_domain()),
+                task_rng: Rng::derive(seed, 2 * index + 1, stream.episode_domain()),
+                dist_rng: Rng::derive(seed, 2 * index, stream.disturbance_domain()),
+                noise_std: 0.0,
+                q_meas: q0,
+                q_obs: q0,
+                v_obs: [0.0; 8],
+                task_payload: 0.0,
+                extra_payload: 0.0,
+                wind_mean: Vector3::zeros(),
+                wind_gust: Vector3::zeros(),
+                delay: Vec::new(),
+                delay_head: 0,
+                phys_step: 0,
+                steps: 0,
+                prev_action: [0.0; MAX_ACT],
+                latency: 0,
+                queue: [[0.0; MAX_ACT]; MAX_LATENCY + 1],
+                wind: Vector3::zeros(),
+                gust: Vector3::zeros(),
+                task,
+                success: false,
+                acc: Accum::default(),
+                ref_action: [0.0; MAX_ACT],
+            },
             shared,
             index,
         };
         env.reset(None)?;
         Ok(env)
+    }
+
+    /// What a step changes (saved by [`crate::batch::Batch::state`]).
+    pub(crate) fn data(&self) -> &EnvData {
+        &self.data
+    }
+
+    /// Env `index` of a batch of `shared`, continuing from saved `data`. The data is checked
+    /// against the configuration so that a state from another configuration cannot index
+    /// out of range later.
+    pub(crate) fn from_data(shared: Arc<EnvShared>, index: u64, data: EnvData) -> Result<Self> {
+        let cfg = &shared.config;
+        let bad = |why: &str| Err(Error::input("state", why.to_string()));
+        if data.task.kind() != cfg.task {
+            return bad("holds another task than the configuration's");
+        }
+        let kind = if cfg.action_mode == ActionMode::Setpoint {
+            cfg.controller
+        } else {
+            ControllerKind::Dob
+        };
+        if data.ctrl.kind() != kind {
+            return bad("holds another controller than the configuration's");
+        }
+        if data.latency > MAX_LATENCY
+            || (data.delay_head >= data.delay.len() && data.delay_head != 0)
+        {
+            return bad("holds an input delay line out of range");
+        }
+        Ok(Self {
+            shared,
+            index,
+            data,
+        })
     }
 
     /// The shared configuration.
@@ -305,38 +353,38 @@ impl Env {
     }
     /// The simulator.
     pub fn sim(&self) -> &Sim {
-        &self.sim
+        &self.data.sim
     }
     /// Simulated time since reset (s).
     pub fn time(&self) -> f64 {
-        self.phys_step as f64 * self.shared.dt
+        self.data.phys_step as f64 * self.shared.dt
     }
     /// Agent steps since reset.
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.data.steps
     }
     /// The current goal pose of the end-effector.
     pub fn goal(&self) -> Pose {
-        self.task.goal(self.shared.schedule.as_ref()).0
+        self.data.task.goal(self.shared.schedule.as_ref()).0
     }
     /// The current goal in ζ space `[X, Y, Z, ψ, θ1, θ2]` (the IK of [`Env::goal`]).
     pub fn goal_zeta(&self) -> [f64; 6] {
-        self.task.goal(self.shared.schedule.as_ref()).1
+        self.data.task.goal(self.shared.schedule.as_ref()).1
     }
     /// The object's pose if one exists and is not held (`PickPlace-v1`), and the place pose.
     pub fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
-        self.task.object_and_place()
+        self.data.task.object_and_place()
     }
     /// Whether the task's object is held (an unknown extra payload does not count).
     pub fn payload_held(&self) -> bool {
-        self.task_payload > 0.0
+        self.data.task_payload > 0.0
     }
 
     /// Holds `kg` of the task's object (0 releases it); the extra payload stays.
     fn set_task_payload(&mut self, kg: f64) {
-        self.task_payload = kg;
+        self.data.task_payload = kg;
         // Both are validated non-negative and finite, so this cannot fail.
-        let _ = self.sim.set_payload(kg + self.extra_payload);
+        let _ = self.data.sim.set_payload(kg + self.data.extra_payload);
     }
 
     /// Resets the episode; with `seed`, first re-derives this env's generators from
@@ -344,14 +392,14 @@ impl Env {
     pub fn reset(&mut self, seed: Option<u64>) -> Result<()> {
         if let Some(s) = seed {
             let stream = self.shared.config.seed_stream;
-            self.noise_rng = Rng::derive(s, 2 * self.index, stream.episode_domain());
-            self.task_rng = Rng::derive(s, 2 * self.index + 1, stream.episode_domain());
-            self.dist_rng = Rng::derive(s, 2 * self.index, stream.disturbance_domain());
+            self.data.noise_rng = Rng::derive(s, 2 * self.index, stream.episode_domain());
+            self.data.task_rng = Rng::derive(s, 2 * self.index + 1, stream.episode_domain());
+            self.data.dist_rng = Rng::derive(s, 2 * self.index, stream.disturbance_domain());
         }
         let sh = self.shared.clone();
         let cfg = &sh.config;
         let r = &cfg.randomization;
-        let rng = &mut self.task_rng;
+        let rng = &mut self.data.task_rng;
         // Domain randomisation.
         let ms = draw(rng, r.mass_scale);
         let is = draw(rng, r.inertia_scale);
@@ -359,7 +407,7 @@ impl Env {
         let lag = r.motor_lag_probability >= 1.0
             || (r.motor_lag_probability > 0.0 && rng.uniform() < r.motor_lag_probability);
         let tm = draw(rng, r.motor_time_constant);
-        self.model = if ms != 1.0 || is != 1.0 || lag {
+        self.data.model = if ms != 1.0 || is != 1.0 || lag {
             let mut p = cfg.plant.clone();
             scale_plant(&mut p, ms, is);
             p.rotors.motor_lag = lag;
@@ -369,19 +417,19 @@ impl Env {
             sh.model.clone()
         };
         let wind = draw(rng, r.wind_force);
-        self.wind = if wind > 0.0 {
+        self.data.wind = if wind > 0.0 {
             let a = rng.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
             Vector3::new(wind * a.cos(), wind * a.sin(), 0.0)
         } else {
             Vector3::zeros()
         };
-        self.gust = Vector3::zeros();
-        self.noise_std = if cfg.noise.enabled {
+        self.data.gust = Vector3::zeros();
+        self.data.noise_std = if cfg.noise.enabled {
             cfg.noise.std * draw(rng, r.noise_scale)
         } else {
             0.0
         };
-        self.latency = if r.latency_steps[0] < r.latency_steps[1] {
+        self.data.latency = if r.latency_steps[0] < r.latency_steps[1] {
             let span = u64::from(r.latency_steps[1] - r.latency_steps[0] + 1);
             r.latency_steps[0] as usize + (rng.next_u64() % span) as usize
         } else {
@@ -389,9 +437,9 @@ impl Env {
         };
 
         // Task: initial state and goals.
-        let (x0, task) = TaskState::reset(cfg, &self.model, rng);
-        self.sim = Sim::new(
-            self.model.clone(),
+        let (x0, task) = TaskState::reset(cfg, &self.data.model, rng);
+        self.data.sim = Sim::new(
+            self.data.model.clone(),
             SimConfig {
                 dt: sh.dt,
                 ..SimConfig::default()
@@ -399,43 +447,43 @@ impl Env {
             x0,
         )?;
         // Disturbances, from their own generator (always the same draws).
-        let d = &mut self.dist_rng;
+        let d = &mut self.data.dist_rng;
         let lerp = |v: [f64; 2], u: f64| v[0] + (v[1] - v[0]) * u;
-        self.extra_payload = lerp(r.payload_kg, d.uniform());
+        self.data.extra_payload = lerp(r.payload_kg, d.uniform());
         let speed = lerp(r.wind_speed, d.uniform());
         let heading = d.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
-        self.wind_mean = Vector3::new(speed * heading.cos(), speed * heading.sin(), 0.0);
-        self.wind_gust = Vector3::zeros();
+        self.data.wind_mean = Vector3::new(speed * heading.cos(), speed * heading.sin(), 0.0);
+        self.data.wind_gust = Vector3::zeros();
         let delay = (lerp(r.input_delay_s, d.uniform()) * cfg.physics_hz).round() as usize;
         let hover = Inputs {
             rotor: [sh.model.total_mass(0.0) * sh.model.config.gravity / 4.0; 4],
             joint: [0.0; 2],
         };
-        self.delay.clear();
-        self.delay.resize(delay, hover);
-        self.delay_head = 0;
+        self.data.delay.clear();
+        self.data.delay.resize(delay, hover);
+        self.data.delay_head = 0;
         self.set_task_payload(0.0);
-        self.phys_step = 0;
-        self.steps = 0;
-        self.success = false;
-        self.prev_action = [0.0; MAX_ACT];
-        self.queue = [[0.0; MAX_ACT]; MAX_LATENCY + 1];
-        self.task = task;
+        self.data.phys_step = 0;
+        self.data.steps = 0;
+        self.data.success = false;
+        self.data.prev_action = [0.0; MAX_ACT];
+        self.data.queue = [[0.0; MAX_ACT]; MAX_LATENCY + 1];
+        self.data.task = task;
         let z0 = x0.q_paper();
         let zeta0 = zeta_of(&z0);
-        self.planner = self.task.plan(cfg, zeta0);
-        self.inner = ZetaTrajectory::hold(zeta0);
-        self.setpoint = [f64::NAN; 6];
+        self.data.planner = self.data.task.plan(cfg, zeta0);
+        self.data.inner = ZetaTrajectory::hold(zeta0);
+        self.data.setpoint = [f64::NAN; 6];
         let goal = self.goal();
         let ee = self.ee_true();
-        self.acc = Accum {
+        self.data.acc = Accum {
             goal_pos: goal.pos.into(),
             approach: unit_or_zero(goal.pos - ee.pos).into(),
             ..Accum::default()
         };
         self.apply_schedule();
-        self.q_meas = self.measure();
-        self.q_obs = self.q_meas;
+        self.data.q_meas = self.measure();
+        self.data.q_obs = self.data.q_meas;
         let gains = if cfg.action_mode == ActionMode::Motor {
             cfg.reference.motor_gains.clone()
         } else {
@@ -448,25 +496,25 @@ impl Env {
         };
         // The controllers are designed on the nominal plant and know only the task's payload
         // (none at reset), never the randomised plant or an unknown payload.
-        self.ctrl = Controller::new(
+        self.data.ctrl = Controller::new(
             kind,
             &gains,
             &cfg.fmrlc,
             &sh.model,
-            &self.q_meas,
-            self.task_payload,
+            &self.data.q_meas,
+            self.data.task_payload,
         )?;
-        self.v_obs = self.ctrl.velocity_estimates();
+        self.data.v_obs = self.data.ctrl.velocity_estimates();
         self.update_reference();
         Ok(())
     }
 
     fn measure(&mut self) -> [f64; 8] {
-        let mut q = self.sim.state().q_paper();
-        if self.noise_std > 0.0 || self.shared.config.noise.enabled {
+        let mut q = self.data.sim.state().q_paper();
+        if self.data.noise_std > 0.0 || self.shared.config.noise.enabled {
             let mean = self.shared.config.noise.mean;
             for v in q.iter_mut() {
-                *v += mean + self.noise_std * self.noise_rng.normal();
+                *v += mean + self.data.noise_std * self.data.noise_rng.normal();
             }
         }
         q
@@ -474,15 +522,19 @@ impl Env {
 
     /// The task's schedule at the current physics step (`Track-v1`'s segments and payload).
     fn apply_schedule(&mut self) {
-        let k = self.phys_step;
+        let k = self.data.phys_step;
         let schedule = self.shared.schedule.as_ref();
-        if let Some(kg) = self.task.after_physics_step(k, schedule, &mut self.planner) {
+        if let Some(kg) = self
+            .data
+            .task
+            .after_physics_step(k, schedule, &mut self.data.planner)
+        {
             self.set_task_payload(kg);
         }
     }
 
     fn ee_true(&self) -> Pose {
-        self.sim.ee_pose()
+        self.data.sim.ee_pose()
     }
 
     /// Advances one agent step with `action` (length `act_dim`, finite; clipped to [−1, 1])
@@ -500,10 +552,10 @@ impl Env {
             };
         }
         // Action latency: the action applied now is the one given `latency` steps ago.
-        let applied = if self.latency > 0 {
-            self.queue.copy_within(1..=self.latency, 0);
-            self.queue[self.latency] = a;
-            self.queue[0]
+        let applied = if self.data.latency > 0 {
+            self.data.queue.copy_within(1..=self.data.latency, 0);
+            self.data.queue[self.data.latency] = a;
+            self.data.queue[0]
         } else {
             a
         };
@@ -514,11 +566,15 @@ impl Env {
         let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
         if cfg.action_mode == ActionMode::Setpoint {
             let sp = self.decode_setpoint(&applied);
-            if sp != self.setpoint {
+            if sp != self.data.setpoint {
                 let t = self.time();
-                self.inner =
-                    ZetaTrajectory::from_state(&self.inner.eval(t), sp, t, sh.setpoint_move_time);
-                self.setpoint = sp;
+                self.data.inner = ZetaTrajectory::from_state(
+                    &self.data.inner.eval(t),
+                    sp,
+                    t,
+                    sh.setpoint_move_time,
+                );
+                self.data.setpoint = sp;
             }
         }
         let gripper_closed = cfg.task.has_gripper() && applied[6] > 0.0;
@@ -527,7 +583,7 @@ impl Env {
         let wind_on = r.wind_speed[1] > 0.0 || r.wind_gust_std > 0.0;
         let mut diverged = false;
         // The period's measurements (ψ unwrapped from the first) and velocity estimates.
-        let mut samples = PeriodFit::new(self.q_meas[5]);
+        let mut samples = PeriodFit::new(self.data.q_meas[5]);
         let mut v_sum = [0.0f64; 8];
         let mut v_count = 0u32;
         for _ in 0..sh.substeps {
@@ -535,64 +591,67 @@ impl Env {
             let u = match cfg.action_mode {
                 ActionMode::Motor => motor,
                 ActionMode::Dob => {
-                    self.ctrl
-                        .step_acceleration(&model, &self.q_meas, &qdd, dt)
+                    self.data
+                        .ctrl
+                        .step_acceleration(&model, &self.data.q_meas, &qdd, dt)
                         .inputs
                 }
                 ActionMode::Setpoint => {
-                    self.ctrl
-                        .step(&model, &self.q_meas, &self.inner.eval(t), dt)
+                    self.data
+                        .ctrl
+                        .step(&model, &self.data.q_meas, &self.data.inner.eval(t), dt)
                         .inputs
                 }
             };
             if cfg.action_mode != ActionMode::Motor {
-                for (s, v) in v_sum.iter_mut().zip(self.ctrl.velocity_estimates()) {
+                for (s, v) in v_sum.iter_mut().zip(self.data.ctrl.velocity_estimates()) {
                     *s += v;
                 }
                 v_count += 1;
             }
             // Saturated once: what the plant applies, for the statistics and the step.
-            let u = self.delayed(u).saturated(&self.model);
-            let applied_u = self.sim.applied_saturated(&u).to_array();
+            let u = self.delayed(u).saturated(&self.data.model);
+            let applied_u = self.data.sim.applied_saturated(&u).to_array();
             self.accumulate_inputs(&applied_u);
-            self.task.before_physics_step(cfg, t, &self.sim);
-            let mut force = self.wind + self.gust;
+            self.data.task.before_physics_step(cfg, t, &self.data.sim);
+            let mut force = self.data.wind + self.data.gust;
             if wind_on {
-                let air = self.wind_mean + self.wind_gust - self.sim.state().vel_world();
+                let air =
+                    self.data.wind_mean + self.data.wind_gust - self.data.sim.state().vel_world();
                 force += r.drag_area * air.norm() * air;
             }
             let ext = Wrench {
                 force_world: force,
                 torque_world: Vector3::zeros(),
             };
-            if self.sim.step_saturated(&u, &ext).is_err() {
+            if self.data.sim.step_saturated(&u, &ext).is_err() {
                 diverged = true;
                 break;
             }
-            self.phys_step += 1;
+            self.data.phys_step += 1;
             self.apply_schedule();
-            self.q_meas = self.measure();
-            samples.add(&self.q_meas);
+            self.data.q_meas = self.measure();
+            samples.add(&self.data.q_meas);
         }
         if let Some(q) = samples.last() {
-            self.q_obs = q;
+            self.data.q_obs = q;
         }
         if v_count > 0 {
-            self.v_obs = v_sum.map(|v| v / f64::from(v_count));
+            self.data.v_obs = v_sum.map(|v| v / f64::from(v_count));
         }
-        self.steps += 1;
+        self.data.steps += 1;
         // Gusts (Ornstein–Uhlenbeck at the control rate): force (N) and wind speed (m/s).
         let dtc = sh.spec.control_dt;
         let decay = (-dtc / r.gust_time_constant).exp();
         if r.gust_std > 0.0 {
             let k = r.gust_std * (1.0 - decay * decay).sqrt();
-            self.gust.x = self.gust.x * decay + k * self.task_rng.normal();
-            self.gust.y = self.gust.y * decay + k * self.task_rng.normal();
+            self.data.gust.x = self.data.gust.x * decay + k * self.data.task_rng.normal();
+            self.data.gust.y = self.data.gust.y * decay + k * self.data.task_rng.normal();
         }
         if r.wind_gust_std > 0.0 {
             let k = r.wind_gust_std * (1.0 - decay * decay).sqrt();
-            self.wind_gust.x = self.wind_gust.x * decay + k * self.dist_rng.normal();
-            self.wind_gust.y = self.wind_gust.y * decay + k * self.dist_rng.normal();
+            self.data.wind_gust.x = self.data.wind_gust.x * decay + k * self.data.dist_rng.normal();
+            self.data.wind_gust.y = self.data.wind_gust.y * decay + k * self.data.dist_rng.normal();
         }
 
         // Task logic at the step boundary, on the true state.
@@ -600,16 +659,16 @@ impl Env {
         let mut termination = None;
         let ee = self.ee_true();
         let t = self.time();
-        let ev = self.task.after_step(StepCtx {
+        let ev = self.data.task.after_step(StepCtx {
             cfg,
             t,
             ee: &ee,
             gripper_closed,
-            succeeded: self.success,
-            planner: &mut self.planner,
+            succeeded: self.data.success,
+            planner: &mut self.data.planner,
         });
         if ev.succeeded {
-            self.success = true;
+            self.data.success = true;
             terms.success = cfg.reward.success;
         }
         if ev.grasped {
@@ -624,19 +683,19 @@ impl Env {
         let ori_err = rotation_angle(&ee.rot, &goal.rot);
         let tol = cfg.task.tolerance(cfg);
         if pos_err >= tol.0 || ori_err >= tol.1 {
-            self.acc.last_violation = Some(t);
+            self.data.acc.last_violation = Some(t);
         }
         let goal_pos: [f64; 3] = goal.pos.into();
-        if goal_pos != self.acc.goal_pos {
-            self.acc.goal_pos = goal_pos;
-            self.acc.approach = unit_or_zero(goal.pos - ee.pos).into();
+        if goal_pos != self.data.acc.goal_pos {
+            self.data.acc.goal_pos = goal_pos;
+            self.data.acc.approach = unit_or_zero(goal.pos - ee.pos).into();
         }
-        let beyond = (ee.pos - goal.pos).dot(&Vector3::from(self.acc.approach));
-        self.acc.overshoot = self.acc.overshoot.max(beyond);
+        let beyond = (ee.pos - goal.pos).dot(&Vector3::from(self.data.acc.approach));
+        self.data.acc.overshoot = self.data.acc.overshoot.max(beyond);
 
         // Safety terminations (they override success only if it did not already happen).
         if termination.is_none() {
-            let x = self.sim.state();
+            let x = self.data.sim.state();
             let l = &cfg.limits;
             let p = x.pos_world();
             let tilt = x.rot_world_body()[(2, 2)].clamp(-1.0, 1.0).acos();
@@ -658,9 +717,9 @@ impl Env {
         if termination == Some(Termination::Dropped) {
             terms.crash = -cfg.reward.crash;
         }
-        let truncated = termination.is_none() && self.steps >= sh.spec.max_steps;
-        if truncated && let Some(s) = self.task.success_at_time_limit(cfg) {
-            self.success = s;
+        let truncated = termination.is_none() && self.data.steps >= sh.spec.max_steps;
+        if truncated && let Some(s) = self.data.task.success_at_time_limit(cfg) {
+            self.data.success = s;
         }
 
         // Reward.
@@ -668,14 +727,14 @@ impl Env {
         if terms.crash != 0.0 {
             // A failure costs at least what the rest of the episode would have cost at the
             // error it ended with, so that ending an episode early never pays.
-            let remaining = sh.spec.max_steps.saturating_sub(self.steps) as f64;
+            let remaining = sh.spec.max_steps.saturating_sub(self.data.steps) as f64;
             terms.crash -= remaining * (w.pos * pos_err + w.ori * ori_err);
         }
         let inv = 1.0 / na as f64;
         let (mut eff, mut smooth) = (0.0, 0.0);
         for k in 0..na {
             eff += a[k] * a[k];
-            smooth += (a[k] - self.prev_action[k]) * (a[k] - self.prev_action[k]);
+            smooth += (a[k] - self.data.prev_action[k]) * (a[k] - self.data.prev_action[k]);
         }
         terms.pos = -w.pos * pos_err;
         terms.ori = -w.ori * ori_err;
@@ -683,8 +742,8 @@ impl Env {
         terms.smooth = -w.smooth * smooth * inv;
         terms.alive = w.alive;
         let reward = terms.sum();
-        self.acc.ret += reward;
-        self.prev_action = a;
+        self.data.acc.ret += reward;
+        self.data.prev_action = a;
 
         self.update_reference_gripper();
         self.update_reference();
@@ -696,7 +755,7 @@ impl Env {
             reward,
             termination,
             truncated,
-            success: self.success,
+            success: self.data.success,
             pos_err,
             ori_err,
             episode,
@@ -706,8 +765,10 @@ impl Env {
     fn accumulate_inputs(&mut self, u: &[f64; 6]) {
         // Hover inputs of the true plant with what it holds: a quarter of the weight per
         // rotor, no joint torque (the arm hanging is the rest configuration).
-        let hover = self.model.total_mass(self.sim.payload()) * self.model.config.gravity / 4.0;
-        let a = &mut self.acc;
+        let hover = self.data.model.total_mass(self.data.sim.payload())
+            * self.data.model.config.gravity
+            / 4.0;
+        let a = &mut self.data.acc;
         a.effort_sq += u.iter().map(|v| v * v).sum::<f64>() / 6.0;
         a.effort_hover_sq += u
             .iter()
@@ -728,11 +789,11 @@ impl Env {
 
     /// Per-segment mean final errors of `Track-v1` so far (m, rad).
     pub fn track_final_errors(&self) -> Vec<(f64, f64)> {
-        self.task.segment_final_errors()
+        self.data.task.segment_final_errors()
     }
 
     fn episode_stats(&self, pos_err: f64, ori_err: f64) -> EpisodeStats {
-        let a = &self.acc;
+        let a = &self.data.acc;
         let dur = self.time().max(1e-9);
         let settling = match a.last_violation {
             None => 0.0,
@@ -741,8 +802,8 @@ impl Env {
         };
         EpisodeStats {
             ret: a.ret,
-            length: self.steps,
-            success: self.success,
+            length: self.data.steps,
+            success: self.data.success,
             final_pos_err: pos_err,
             final_ori_err: ori_err,
             settling_time: settling,
@@ -756,19 +817,19 @@ impl Env {
     /// Writes the observation of the current measured state.
     pub fn observe(&self, obs: &mut [f32]) {
         let sh = &self.shared;
-        let ee = fk(&sh.model, &self.q_obs);
+        let ee = fk(&sh.model, &self.data.q_obs);
         let goal = self.goal();
         let m = spec::Measured {
-            q: self.q_obs,
-            v: self.v_obs,
+            q: self.data.q_obs,
+            v: self.data.v_obs,
             center: sh.config.limits.arena_center,
             ee,
             rot_err: Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis(),
             goal,
             held: self.payload_held(),
-            time_left: 1.0 - self.steps as f64 / sh.spec.max_steps as f64,
+            time_left: 1.0 - self.data.steps as f64 / sh.spec.max_steps as f64,
             goal_zeta: self.goal_zeta(),
         };
-        spec::write_observation(&m, &self.prev_action, obs);
+        spec::write_observation(&m, &self.data.prev_action, obs);
     }
 }

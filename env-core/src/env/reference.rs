@@ -57,16 +57,16 @@ impl Env {
         let decision_ns = median_ns(Box::new(|| {
             env.update_reference_gripper();
             env.update_reference();
-            black_box(&env.ref_action);
+            black_box(&env.data.ref_action);
         }));
         let sh = &self.shared;
         let model = sh.model.clone();
         let dt = sh.dt;
-        let q = self.q_meas;
+        let q = self.data.q_meas;
         let t = self.time();
-        let mut ctrl = self.ctrl.clone();
+        let mut ctrl = self.data.ctrl.clone();
         let qdd: [f64; 6] =
-            std::array::from_fn(|k| self.ref_action[k] * sh.config.actions.acc_scale[k]);
+            std::array::from_fn(|k| self.data.ref_action[k] * sh.config.actions.acc_scale[k]);
         let (inner_call_ns, inner_calls) = match sh.config.action_mode {
             ActionMode::Motor => (0.0, 0),
             ActionMode::Dob => (
@@ -76,7 +76,7 @@ impl Env {
                 sh.substeps,
             ),
             ActionMode::Setpoint => {
-                let inner = self.inner;
+                let inner = self.data.inner;
                 (
                     median_ns(Box::new(|| {
                         let r = inner.eval(black_box(t));
@@ -98,7 +98,7 @@ impl Env {
     pub fn reference_action(&self, out: &mut [f32]) {
         for (dst, src) in out
             .iter_mut()
-            .zip(self.ref_action.iter().take(self.shared.spec.act_dim))
+            .zip(self.data.ref_action.iter().take(self.shared.spec.act_dim))
         {
             *dst = src.clamp(-1.0, 1.0) as f32;
         }
@@ -110,29 +110,32 @@ impl Env {
         let sh = self.shared.clone();
         let cfg = &sh.config;
         let t = self.time();
-        let reference = self.planner.eval(t);
+        let reference = self.data.planner.eval(t);
         let mut a = [0.0f64; MAX_ACT];
         match cfg.action_mode {
             ActionMode::Motor => {
                 // The DOB controller sampled at the control rate on the agent's observation.
-                let o = self
-                    .ctrl
-                    .step(&sh.model, &self.q_obs, &reference, sh.spec.control_dt);
-                self.v_obs = self.ctrl.velocity_estimates();
-                let r = &self.model.config.rotors;
+                let o = self.data.ctrl.step(
+                    &sh.model,
+                    &self.data.q_obs,
+                    &reference,
+                    sh.spec.control_dt,
+                );
+                self.data.v_obs = self.data.ctrl.velocity_estimates();
+                let r = &self.data.model.config.rotors;
                 for i in 0..4 {
                     a[i] = 2.0 * (o.inputs.rotor[i] - r.thrust_min) / (r.thrust_max - r.thrust_min)
                         - 1.0;
                 }
-                let tl = self.model.config.joints.torque_limit;
+                let tl = self.data.model.config.joints.torque_limit;
                 a[4] = o.inputs.joint[0] / tl;
                 a[5] = o.inputs.joint[1] / tl;
             }
             ActionMode::Dob => {
                 // Outer PD of eq. (20) at the control rate on the measurement and velocity
                 // estimates over the control period (what the agent observes).
-                let q = &self.q_obs;
-                let v = &self.v_obs;
+                let q = &self.data.q_obs;
+                let v = &self.data.v_obs;
                 let zeta = zeta_of(q);
                 let v = zeta_of(v);
                 for k in 0..6 {
@@ -148,7 +151,7 @@ impl Env {
             }
             ActionMode::Setpoint => {
                 let (c, h) = self.setpoint_box();
-                let mut goal = self.planner.end();
+                let mut goal = self.data.planner.end();
                 goal[3] = crate::kinematics::wrap_angle(goal[3]);
                 for k in 0..6 {
                     a[k] = (goal[k] - c[k]) / h[k];
@@ -156,9 +159,9 @@ impl Env {
             }
         }
         if cfg.task.has_gripper() {
-            a[6] = self.task.reference_gripper();
+            a[6] = self.data.task.reference_gripper();
         }
-        self.ref_action = a;
+        self.data.ref_action = a;
     }
 
     /// The task's reference gripper decision from the measured end-effector pose, updated
@@ -168,8 +171,8 @@ impl Env {
             return;
         }
         let sh = self.shared.clone();
-        let ee = fk(&sh.model, &self.q_obs);
+        let ee = fk(&sh.model, &self.data.q_obs);
         let t = self.time();
-        self.task.update_reference_gripper(&sh.config, t, &ee);
+        self.data.task.update_reference_gripper(&sh.config, t, &ee);
     }
 }

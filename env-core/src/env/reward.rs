@@ -10,7 +10,7 @@ pub const REWARD_TERMS: [&str; N_REWARD_TERMS] = [
 pub const N_REWARD_TERMS: usize = 8;
 
 /// The reward terms of one step (weights in [`RewardWeights`](super::RewardWeights)).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct RewardTerms {
     /// `−pos·‖p_ee − p_goal‖`.
     pub pos: f64,

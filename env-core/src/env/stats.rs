@@ -71,7 +71,7 @@ impl EpisodeStats {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub(super) struct Accum {
     pub(super) ret: f64,
     pub(super) effort_sq: f64,

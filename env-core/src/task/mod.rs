@@ -97,7 +97,7 @@ pub(crate) trait Task: Sized {
 }
 
 /// The task state of one env: one [`Task`] of each kind.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) enum TaskState {
     Reach(reach::Reach),
     PickPlace(pick_place::PickPlace),
@@ -116,6 +116,15 @@ macro_rules! each_task {
 }
 
 impl TaskState {
+    /// Which task this is.
+    pub(crate) fn kind(&self) -> TaskKind {
+        match self {
+            TaskState::Reach(_) => TaskKind::Reach,
+            TaskState::PickPlace(_) => TaskKind::PickPlace,
+            TaskState::Track(_) => TaskKind::Track,
+        }
+    }
+
     /// Draws an episode of `cfg.task`.
     pub(crate) fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
         match cfg.task {

@@ -78,7 +78,7 @@ impl Default for PickPlaceConfig {
 }
 
 /// An episode of `PickPlace-v1`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct PickPlace {
     object: Pose,
     object_zeta: [f64; 6],

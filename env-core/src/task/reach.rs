@@ -50,7 +50,7 @@ impl Default for ReachConfig {
 }
 
 /// An episode of `Reach-v1`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Reach {
     goal: Pose,
     goal_zeta: [f64; 6],

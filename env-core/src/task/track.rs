@@ -40,7 +40,7 @@ impl Default for TrackConfig {
 
 /// An episode of `Track-v1`: the schedule's current segment and, per segment, the sums of
 /// the errors over its last second.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Track {
     segment: usize,
     /// Per segment: (Σ position error, Σ orientation error, samples) over its last second.

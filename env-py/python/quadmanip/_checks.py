@@ -59,3 +59,10 @@ def actions(value: Any, shape: tuple[int, ...]) -> np.ndarray:
     if a.shape != shape:
         raise errors.InvalidInputError(f"invalid input `actions`: expected shape {shape}, got {a.shape}")
     return np.ascontiguousarray(a)
+
+
+def state(value: Any) -> bytes:
+    """A saved state: what ``get_state()`` returned (bytes-like)."""
+    if not isinstance(value, (bytes, bytearray, memoryview)):
+        raise _fail(errors.InvalidInputError, "state", f"must be bytes from get_state(), got {type(value).__name__}")
+    return bytes(value)

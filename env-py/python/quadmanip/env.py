@@ -23,6 +23,7 @@ from gymnasium.vector import AutoresetMode
 from . import _checks, _outputs, errors
 from ._native import VecEnv as _NativeVecEnv
 from ._outputs import EPISODE_FIELDS, TERMINATION_REASONS  # noqa: F401  (re-exported)
+from ._state import Snapshots
 
 
 def _task_id(task: str) -> str:
@@ -45,7 +46,7 @@ def _spaces(native: _NativeVecEnv) -> tuple[gym.spaces.Box, gym.spaces.Box, dict
     return obs, act, spec
 
 
-class QuadmanipEnv(gym.Env):
+class QuadmanipEnv(Snapshots, gym.Env):
     """One QMS environment (a batch of one in Rust)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -116,6 +117,9 @@ class QuadmanipEnv(gym.Env):
         """The analytic DOB controller's action for the current observation."""
         return self._out["reference_action"][0].copy()
 
+    def _after_restore(self) -> None:
+        self._needs_reset = False
+
     def render(self):
         if self.render_mode == "rgb_array":
             return self._native.render(0, *self._size)
@@ -125,7 +129,7 @@ class QuadmanipEnv(gym.Env):
         pass
 
 
-class QuadmanipVectorEnv(gym.vector.VectorEnv):
+class QuadmanipVectorEnv(Snapshots, gym.vector.VectorEnv):
     """The native Rust batch as a Gymnasium vector env (``metadata["autoreset_mode"]``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -231,6 +235,9 @@ class QuadmanipVectorEnv(gym.vector.VectorEnv):
     def reference_actions(self) -> np.ndarray:
         """The analytic DOB controller's actions for the current observations (num_envs, act_dim)."""
         return self._out["reference_action"].copy()
+
+    def _after_restore(self) -> None:
+        self._seeded = True
 
     @property
     def last_outputs(self) -> dict[str, np.ndarray]:

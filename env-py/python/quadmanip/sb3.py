@@ -16,10 +16,11 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from . import _checks, _outputs, errors
 from ._native import VecEnv as _NativeVecEnv
+from ._state import Snapshots
 from .env import _config_json, _spaces, _task_id
 
 
-class QuadmanipSB3VecEnv(VecEnv):
+class QuadmanipSB3VecEnv(Snapshots, VecEnv):
     """``num_envs`` QMS environments stepped in Rust, as an SB3 ``VecEnv``."""
 
     def __init__(
@@ -71,6 +72,10 @@ class QuadmanipSB3VecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         return self._out["obs"]
+
+    def _after_restore(self) -> None:
+        self._next_seed = None
+        self._actions = None
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = _checks.actions(actions, (self.num_envs, int(self._spec["act_dim"])))
