@@ -255,10 +255,8 @@ impl Batch {
     ) -> Result<Self> {
         let n = saved.envs.len();
         let (od, ad) = (shared.spec.obs_dim, shared.spec.act_dim);
-        let sizes_ok = n > 0
-            && n <= MAX_ENVS
-            && saved.slots.len() == n
-            && saved.buf.fits(n, od, ad);
+        let sizes_ok =
+            n > 0 && n <= MAX_ENVS && saved.slots.len() == n && saved.buf.fits(n, od, ad);
         if !sizes_ok {
             return Err(Error::input(
                 "state",

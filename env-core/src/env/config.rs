@@ -536,7 +536,7 @@ impl EnvConfig {
         }
         // The heaviest randomised plant must still be able to hover with the payload.
         let mut heavy = self.plant.clone();
-        scale_plant(&mut heavy, r.mass_scale[1], r.inertia_scale[1]);
+        super::randomization::scale_plant(&mut heavy, r.mass_scale[1], r.inertia_scale[1]);
         heavy.payload_mass = heavy
             .payload_mass
             .max(self.pick_place.payload_kg[1])
@@ -632,22 +632,6 @@ impl EnvConfig {
         }
         Ok(())
     }
-}
-
-pub(super) fn scale_plant(p: &mut PlantConfig, mass: f64, inertia: f64) {
-    p.body.mass *= mass;
-    p.servo.mass *= mass;
-    p.link1.mass *= mass;
-    p.link2.mass *= mass;
-    for row in p.body.inertia.iter_mut() {
-        for v in row.iter_mut() {
-            *v *= inertia;
-        }
-    }
-    p.link1.inertia_transverse *= inertia;
-    p.link1.inertia_axial *= inertia;
-    p.link2.inertia_transverse *= inertia;
-    p.link2.inertia_axial *= inertia;
 }
 
 /// Largest action latency (control steps).

@@ -28,9 +28,10 @@
 //!
 //! # Layout
 //! `config` (what defines an env), `spec` (the spaces), `action` (decoding, the input delay
-//! line), `measurement` (the control period's measurement), `reward` (the terms), `termination`,
-//! `stats` (episode statistics), `reference` (the analytic reference policy); this file holds
-//! the env itself and its step.
+//! line), `measurement` (the control period's measurement), `randomization` (an episode's plant
+//! and disturbance draws), `reward` (the terms), `termination`, `stats` (episode statistics),
+//! `reference` (the analytic reference policy); this file holds the env itself, its step and
+//! its saved state ([`Env`] = shared part + `EnvData`).
 
 // Index loops mirror the per-component formulas of the action and observation layouts.
 #![allow(clippy::needless_range_loop)]
@@ -38,6 +39,7 @@
 mod action;
 mod config;
 mod measurement;
+mod randomization;
 mod reference;
 mod reward;
 mod spec;
@@ -54,8 +56,8 @@ pub use spec::{EnvSpec, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry};
 pub use stats::EpisodeStats;
 pub use termination::Termination;
 
-use config::scale_plant;
 use measurement::{PeriodFit, unit_or_zero};
+use randomization::{draw_disturbances, draw_plant};
 use spec::observation_bounds;
 use stats::Accum;
 
@@ -73,7 +75,7 @@ use crate::model::Model;
 use crate::rng::Rng;
 use crate::scenario::Schedule;
 use crate::sim::{Sim, SimConfig};
-use crate::task::{StepCtx, TaskKind, TaskState, draw};
+use crate::task::{StepCtx, TaskKind, TaskState};
 
 /// What one agent step produced besides observation and reward.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -400,41 +402,12 @@ impl Env {
         let cfg = &sh.config;
         let r = &cfg.randomization;
         let rng = &mut self.data.task_rng;
-        // Domain randomisation.
-        let ms = draw(rng, r.mass_scale);
-        let is = draw(rng, r.inertia_scale);
-        // A certain lag draws nothing, so that switching it on keeps the episodes.
-        let lag = r.motor_lag_probability >= 1.0
-            || (r.motor_lag_probability > 0.0 && rng.uniform() < r.motor_lag_probability);
-        let tm = draw(rng, r.motor_time_constant);
-        self.data.model = if ms != 1.0 || is != 1.0 || lag {
-            let mut p = cfg.plant.clone();
-            scale_plant(&mut p, ms, is);
-            p.rotors.motor_lag = lag;
-            p.rotors.motor_time_constant = tm;
-            Arc::new(Model::new(p)?)
-        } else {
-            sh.model.clone()
-        };
-        let wind = draw(rng, r.wind_force);
-        self.data.wind = if wind > 0.0 {
-            let a = rng.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
-            Vector3::new(wind * a.cos(), wind * a.sin(), 0.0)
-        } else {
-            Vector3::zeros()
-        };
+        let plant = draw_plant(cfg, &sh.model, rng)?;
+        self.data.model = plant.model;
+        self.data.wind = plant.wind_force;
         self.data.gust = Vector3::zeros();
-        self.data.noise_std = if cfg.noise.enabled {
-            cfg.noise.std * draw(rng, r.noise_scale)
-        } else {
-            0.0
-        };
-        self.data.latency = if r.latency_steps[0] < r.latency_steps[1] {
-            let span = u64::from(r.latency_steps[1] - r.latency_steps[0] + 1);
-            r.latency_steps[0] as usize + (rng.next_u64() % span) as usize
-        } else {
-            r.latency_steps[0] as usize
-        };
+        self.data.noise_std = plant.noise_std;
+        self.data.latency = plant.latency;
 
         // Task: initial state and goals.
         let (x0, task) = TaskState::reset(cfg, &self.data.model, rng);
@@ -447,14 +420,11 @@ impl Env {
             x0,
         )?;
         // Disturbances, from their own generator (always the same draws).
-        let d = &mut self.data.dist_rng;
-        let lerp = |v: [f64; 2], u: f64| v[0] + (v[1] - v[0]) * u;
-        self.data.extra_payload = lerp(r.payload_kg, d.uniform());
-        let speed = lerp(r.wind_speed, d.uniform());
-        let heading = d.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
-        self.data.wind_mean = Vector3::new(speed * heading.cos(), speed * heading.sin(), 0.0);
+        let d = draw_disturbances(r, cfg.physics_hz, &mut self.data.dist_rng);
+        self.data.extra_payload = d.extra_payload;
+        self.data.wind_mean = d.wind_mean;
         self.data.wind_gust = Vector3::zeros();
-        let delay = (lerp(r.input_delay_s, d.uniform()) * cfg.physics_hz).round() as usize;
+        let delay = d.delay_steps;
         let hover = Inputs {
             rotor: [sh.model.total_mass(0.0) * sh.model.config.gravity / 4.0; 4],
             joint: [0.0; 2],
