@@ -104,6 +104,23 @@ pub fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
     c.clamp(-1.0, 1.0).acos()
 }
 
+/// The rotation vector (axis × angle, rad) of a rotation matrix. Where rounding puts the
+/// trace of a near-identity rotation above 3 (nalgebra's angle is then NaN), the small-angle
+/// form `vee(R − Rᵀ)/2` is exact to O(θ³).
+#[inline]
+pub fn rotation_vector(r: &Matrix3<f64>) -> Vector3<f64> {
+    let v = nalgebra::Rotation3::from_matrix_unchecked(*r).scaled_axis();
+    if v.iter().all(|x| x.is_finite()) {
+        v
+    } else {
+        0.5 * Vector3::new(
+            r[(2, 1)] - r[(1, 2)],
+            r[(0, 2)] - r[(2, 0)],
+            r[(1, 0)] - r[(0, 1)],
+        )
+    }
+}
+
 /// Where each controlled coordinate `ζ = [X, Y, Z, ψ, θ1, θ2]` sits in the paper
 /// coordinates `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]` (the one list of it).
 pub const ZETA_INDEX: [usize; 6] = [0, 1, 2, 5, 6, 7];
@@ -315,6 +332,32 @@ mod tests {
             Vector3::y(),
             epsilon = 1e-15
         );
+    }
+
+    #[test]
+    fn the_rotation_vector_is_finite_at_identity_and_inverts_the_exponential() {
+        let mut rng = crate::rng::Rng::new(5, 0);
+        for _ in 0..2000 {
+            let (a, b, c) = (
+                rng.uniform_in(-3.0, 3.0),
+                rng.uniform_in(-1.5, 1.5),
+                rng.uniform_in(-3.0, 3.0),
+            );
+            let arm = rot_z(rng.uniform_in(-3.0, 3.0));
+            let r = rot_zyx(a, b, c) * arm;
+            // The same rotation computed from angles that differ by rounding: the product is
+            // the identity up to rounding, its trace may exceed 3 with a skew part left.
+            let mut e = || rng.uniform_in(-1.0, 1.0) * 1e-16;
+            let r2 = rot_zyx(a + e(), b + e(), c + e()) * arm;
+            let v = rotation_vector(&(r * r2.transpose()));
+            assert!(v.iter().all(|x| x.is_finite()) && v.norm() < 1e-7, "{v:?}");
+            // Away from the identity (and from π), exp(v) gives the rotation back.
+            let w = rotation_vector(&r);
+            if w.norm() < 3.0 {
+                let back = nalgebra::Rotation3::new(w);
+                assert!((back.matrix() - r).norm() < 1e-9);
+            }
+        }
     }
 
     #[test]
