@@ -12,7 +12,7 @@ of the Gaussian policy's mean to the teacher's action. ``λ(t)`` decays linearly
 ``kickstart_coef`` to ``kickstart_final`` over the first ``kickstart_anneal`` fraction of
 training and stays there.
 
-Why the teacher term (measured, README "Training results"): PPO's advantage estimates near
+Why the teacher term (measured, docs/benchmark.md): PPO's advantage estimates near
 the goal are noise at the 2 cm / 5° scale Reach-v1 asks for, so plain PPO updates random-walk
 a cloned policy's mean off the precision it had. The distillation term pins the mean to the
 teacher where the reward is silent and leaves PPO free where the return does tell it

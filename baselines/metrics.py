@@ -13,8 +13,8 @@ aggregated over episodes with a bootstrap 95 % interval:
 - ``settling_time_s``: the last exit from the ``BAND`` (2 cm, 5°) — the time of the first
   sample after it, counted from when the last goal was set (the start on ``Reach-v1``, the
   carry on ``PickPlace-v1``, the last segment on ``Track-v1``); episodes that end outside the
-  band have none (counted apart). ``time_to_success_s`` has no value on ``Track-v1``, whose
-  success is judged at the end;
+  band have none (counted apart). ``time_to_success_s`` has no value on ``Track-v1`` and
+  ``Trajectory-v0``, whose success is judged at the end;
 - ``overshoot_mm``: the largest excursion beyond the goal along the direction the end-effector
   came from (the core's ``overshoot``);
 - ``effort_above_hover_rms``: RMS of the applied inputs minus the hover inputs (N, N·m);
@@ -75,7 +75,7 @@ def episode_metrics(run: Rollout, task: str) -> dict[str, np.ndarray]:
     no value)."""
     n = run.pos_err.shape[1]
     first, set_at = last_goal(task, run)
-    judged_at_end = task.startswith("Track")
+    judged_at_end = task.startswith(("Track", "Trajectory"))  # success judged at the time limit
     steady_n = max(1, int(round(STEADY_S / run.dt)))
     out: dict[str, np.ndarray] = {
         k: np.full(n, np.nan)

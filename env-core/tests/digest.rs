@@ -49,6 +49,7 @@ fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
         TaskKind::Reach => (3.0, 400),
         TaskKind::PickPlace => (12.0, 1300),
         TaskKind::Track => (60.0, 3000),
+        TaskKind::Trajectory => (6.0, 800),
     };
     let ov = serde_json::json!({
         "noise": {"enabled": true},
@@ -91,8 +92,9 @@ fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
     (h.0, seen)
 }
 
-/// Recorded on the `-v1` tasks at commit 2ea1db7 (the benchmark issue's final state).
-const DIGESTS: [(TaskKind, ActionMode, u64); 9] = [
+/// Recorded on the `-v1` tasks at commit 2ea1db7 (the benchmark issue's final state);
+/// `Trajectory-v0` when it was added.
+const DIGESTS: [(TaskKind, ActionMode, u64); 12] = [
     (TaskKind::Reach, ActionMode::Motor, 0xd6f6a9aa7a1a6592),
     (TaskKind::Reach, ActionMode::Dob, 0xa2d3c96a907b9c83),
     (TaskKind::Reach, ActionMode::Setpoint, 0x9750cbc19945b41d),
@@ -106,6 +108,13 @@ const DIGESTS: [(TaskKind, ActionMode, u64); 9] = [
     (TaskKind::Track, ActionMode::Motor, 0xaf599c1e2d7fc954),
     (TaskKind::Track, ActionMode::Dob, 0x3b40e71a3bee1f54),
     (TaskKind::Track, ActionMode::Setpoint, 0xc4e1e5b6630f0b5f),
+    (TaskKind::Trajectory, ActionMode::Motor, 0x427168f0a390322c),
+    (TaskKind::Trajectory, ActionMode::Dob, 0x72cbe1c576e0e736),
+    (
+        TaskKind::Trajectory,
+        ActionMode::Setpoint,
+        0xbe6080d213893a2f,
+    ),
 ];
 
 #[test]

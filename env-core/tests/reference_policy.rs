@@ -1,5 +1,5 @@
 //! The analytic reference policy (DOB in the env's action mode) on seeded episodes, and
-//! `Track-v1` against the scenario runner.
+//! `Track-v1` against the scenario runner; `Trajectory-v0` on its default path and a faster one.
 
 #![allow(clippy::unwrap_used)]
 
@@ -37,6 +37,7 @@ fn the_reference_succeeds_with_the_papers_noise_on_every_task_and_mode() {
         (TaskKind::Reach, 200),
         (TaskKind::PickPlace, 100),
         (TaskKind::Track, 40),
+        (TaskKind::Trajectory, 100),
     ] {
         for mode in ActionMode::ALL {
             let s = success_with(noisy(task, mode), episodes);
@@ -58,6 +59,20 @@ fn pick_place_reference_succeeds_in_every_action_mode() {
     for mode in ActionMode::ALL {
         let s = success(TaskKind::PickPlace, mode, 1000);
         assert!(s >= 0.95, "PickPlace-v1 {mode}: success {s}");
+    }
+}
+
+#[test]
+fn trajectory_reference_tracks_the_default_path_and_not_a_path_twice_as_fast() {
+    for mode in ActionMode::ALL {
+        let s = success(TaskKind::Trajectory, mode, 200);
+        assert!(s >= 0.95, "Trajectory-v0 {mode}: success {s}");
+        // The RMS criterion has teeth: a lap of 6 s instead of 12 is beyond the reference.
+        let mut fast = EnvConfig::new(TaskKind::Trajectory, mode);
+        fast.trajectory.period = 6.0;
+        fast.episode_seconds = fast.trajectory.ramp_time + 6.0;
+        let s = success_with(fast, 50);
+        assert!(s < 0.5, "Trajectory-v0 {mode}, 6 s lap: success {s}");
     }
 }
 

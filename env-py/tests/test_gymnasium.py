@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode
 import quadmanip
 from quadmanip import errors
 
-TASKS = ["quadmanip/Reach-v1", "quadmanip/PickPlace-v1", "quadmanip/Track-v1"]
+TASKS = ["quadmanip/Reach-v1", "quadmanip/PickPlace-v1", "quadmanip/Track-v1", "quadmanip/Trajectory-v0"]
 MODES = ["motor", "dob", "setpoint"]
 
 

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import quadmanip
 from quadmanip import errors
 from quadmanip.env import QuadmanipEnv
 from quadmanip.sb3 import make_vec_env
@@ -42,7 +43,7 @@ def _rollout(env, actions):
     return out
 
 
-@pytest.mark.parametrize("env_id", ["quadmanip/Reach-v1", "quadmanip/PickPlace-v1", "quadmanip/Track-v1"])
+@pytest.mark.parametrize("env_id", quadmanip.ENV_IDS)
 @pytest.mark.parametrize("mode", ["motor", "dob", "setpoint"])
 def test_single_env_restores_bit_for_bit(env_id, mode):
     env = gym.make(env_id, action_mode=mode, **RANDOMISED)

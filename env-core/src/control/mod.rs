@@ -12,7 +12,7 @@ pub use dob::{DobChannel, DobController, DobGains, DobOutput, GainPreset, sigma_
 pub use fmrlc::{FmrlcChannel, FmrlcController, FmrlcGains};
 pub use mixer::{MixerOutput, mix};
 pub use stability::{ChannelCheck, eq33_check, eq33_table};
-pub use trajectory::{Quintic, ZetaTrajectory};
+pub use trajectory::{Quintic, ZetaTrajectory, replanning_lag};
 
 use serde::{Deserialize, Serialize};
 

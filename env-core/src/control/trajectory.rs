@@ -133,6 +133,33 @@ impl ZetaTrajectory {
     }
 }
 
+/// The steady lag (s) of a reference re-planned every `period` toward a set point that moves
+/// at constant speed, each quintic of `duration` starting from the current reference state
+/// (what `setpoint` mode does with a new set point every control step). A set point led by
+/// this lag is followed without a lag on ramps. Found by running the re-planning on a unit
+/// ramp until it settles.
+pub fn replanning_lag(duration: f64, period: f64) -> f64 {
+    if !(duration > 0.0 && period > 0.0) || duration <= period {
+        // The set point is reached within each period (or at once).
+        return period.max(0.0);
+    }
+    let mut state = (0.0, 0.0, 0.0);
+    let steps = (50.0 * duration / period).ceil().max(200.0) as usize;
+    for k in 0..steps {
+        let t0 = k as f64 * period;
+        let c = Quintic {
+            q0: state.0,
+            q1: t0,
+            t0,
+            duration,
+            v0: state.1,
+            a0: state.2,
+        };
+        state = c.eval(t0 + period);
+    }
+    steps as f64 * period - state.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -195,5 +222,32 @@ mod tests {
             1.0,
         );
         assert!((t.end()[3] - (2.0 * std::f64::consts::PI - 3.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_set_point_led_by_the_replanning_lag_is_followed_on_a_ramp() {
+        let (m, t) = (0.2, 0.02);
+        let lag = replanning_lag(m, t);
+        assert!(lag > t && lag < m, "{lag}");
+        // Re-plan toward the ramp led by the lag: the reference then sits on the ramp itself.
+        let mut state = (0.0, 1.0, 0.0);
+        for k in 0..400 {
+            let t0 = f64::from(k) * t;
+            let c = Quintic {
+                q0: state.0,
+                q1: t0 + lag,
+                t0,
+                duration: m,
+                v0: state.1,
+                a0: state.2,
+            };
+            state = c.eval(t0 + t);
+        }
+        let now = 400.0 * t;
+        assert!((state.0 - now).abs() < 1e-9, "{} vs {now}", state.0);
+        // The speed at the samples ripples a little (the quintics end at rest).
+        assert!((state.1 - 1.0).abs() < 1e-4, "{}", state.1);
+        // Within one period, the set point is reached: the lag is that period.
+        assert_eq!(replanning_lag(0.02, 0.02), 0.02);
     }
 }

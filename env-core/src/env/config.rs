@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{ControllerKind, DobGains, FmrlcGains};
 use crate::error::{Error, Result};
 use crate::model::{Model, PlantConfig};
-use crate::task::{PickPlaceConfig, ReachConfig, TaskKind, TrackConfig};
+use crate::task::{PickPlaceConfig, ReachConfig, TaskKind, TrackConfig, TrajectoryConfig};
 
 /// Action mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
@@ -310,6 +310,8 @@ pub struct EnvConfig {
     pub pick_place: PickPlaceConfig,
     /// `Track-v1` settings.
     pub track: TrackConfig,
+    /// `Trajectory-v0` settings.
+    pub trajectory: TrajectoryConfig,
     /// Training (`train`, default) or held-out evaluation (`eval`) episodes.
     pub seed_stream: SeedStream,
 }
@@ -319,22 +321,16 @@ impl EnvConfig {
     pub fn new(task: TaskKind, action_mode: ActionMode) -> Self {
         let plant = PlantConfig::qms();
         let noise = NoiseSettings {
-            enabled: task == TaskKind::Track,
+            enabled: task.noise_by_default(),
             mean: plant.noise.mean,
             std: plant.noise.std,
         };
-        let track = TrackConfig::default();
-        let episode_seconds = match task {
-            TaskKind::Reach => 10.0,
-            TaskKind::PickPlace => 30.0,
-            TaskKind::Track => track.scenario.duration,
-        };
-        Self {
+        let mut cfg = Self {
             task,
             action_mode,
             control_hz: 50.0,
             physics_hz: 1000.0,
-            episode_seconds,
+            episode_seconds: 0.0,
             plant,
             gains: DobGains::tuned(),
             controller: ControllerKind::Dob,
@@ -347,9 +343,12 @@ impl EnvConfig {
             actions: ActionScaling::default(),
             reach: ReachConfig::default(),
             pick_place: PickPlaceConfig::default(),
-            track,
+            track: TrackConfig::default(),
+            trajectory: TrajectoryConfig::default(),
             seed_stream: SeedStream::Train,
-        }
+        };
+        cfg.episode_seconds = task.episode_seconds(&cfg);
+        cfg
     }
 
     /// Defaults, then `overrides` (a JSON object whose keys are field names, nested objects
@@ -387,6 +386,12 @@ impl EnvConfig {
             }
             Error::config(path, reason)
         })?;
+        // The episode length follows the task's own settings (a Track schedule's duration,
+        // a Trajectory's ramp and lap) unless it is given.
+        let mut cfg = cfg;
+        if overrides.get("episode_seconds").is_none() {
+            cfg.episode_seconds = task.episode_seconds(&cfg);
+        }
         if cfg.task != task || cfg.action_mode != action_mode {
             return Err(Error::config(
                 "task",
@@ -584,6 +589,7 @@ impl EnvConfig {
             }
         }
         let model = Model::new(self.plant.clone())?;
+        self.task.validate(self, &model)?;
         let rc = &self.reach;
         rc.goal.validate("reach.goal", &model)?;
         pos("reach.pos_tol", rc.pos_tol)?;

@@ -65,12 +65,12 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 
-use crate::control::{Controller, ControllerKind, ZetaTrajectory};
+use crate::control::{Controller, ControllerKind, ZetaTrajectory, replanning_lag};
 use crate::dynamics::{Inputs, State, Wrench};
 use crate::error::{Error, Result};
-use crate::kinematics::{Pose, fk, rotation_angle, zeta_of};
+use crate::kinematics::{Pose, fk, rotation_angle, rotation_vector, zeta_of};
 use crate::model::Model;
 use crate::rng::Rng;
 use crate::scenario::Schedule;
@@ -119,6 +119,9 @@ pub struct EnvShared {
     /// `Track-v1`'s timeline.
     schedule: Option<Schedule>,
     setpoint_move_time: f64,
+    /// How far ahead of a moving goal the `setpoint`-mode reference sets its set points: the
+    /// re-planning lag of its quintics ([`crate::control::replanning_lag`]).
+    setpoint_lead: f64,
 }
 
 impl EnvShared {
@@ -160,6 +163,7 @@ impl EnvShared {
             .actions
             .setpoint_move_time
             .unwrap_or_else(|| config.task.reference_move_time(&config));
+        let setpoint_lead = replanning_lag(setpoint_move_time, config.control_dt());
         Ok(Arc::new(Self {
             spec: EnvSpec {
                 task: config.task,
@@ -179,6 +183,7 @@ impl EnvShared {
             substeps,
             dt,
             setpoint_move_time,
+            setpoint_lead,
             config,
         }))
     }
@@ -794,7 +799,7 @@ impl Env {
             v: self.data.v_obs,
             center: sh.config.limits.arena_center,
             ee,
-            rot_err: Rotation3::from_matrix_unchecked(goal.rot * ee.rot.transpose()).scaled_axis(),
+            rot_err: rotation_vector(&(goal.rot * ee.rot.transpose())),
             goal,
             held: self.payload_held(),
             time_left: 1.0 - self.data.steps as f64 / sh.spec.max_steps as f64,

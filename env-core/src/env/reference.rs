@@ -110,7 +110,12 @@ impl Env {
         let sh = self.shared.clone();
         let cfg = &sh.config;
         let t = self.time();
-        let reference = self.data.planner.eval(t);
+        // A moving goal gives its own reference (with feedforward); else the planner's.
+        let reference = self
+            .data
+            .task
+            .moving_reference(t)
+            .unwrap_or_else(|| self.data.planner.eval(t));
         let mut a = [0.0f64; MAX_ACT];
         match cfg.action_mode {
             ActionMode::Motor => {
@@ -151,7 +156,11 @@ impl Env {
             }
             ActionMode::Setpoint => {
                 let (c, h) = self.setpoint_box();
-                let mut goal = self.data.planner.end();
+                // A moving goal is led by the re-planning lag of the set-point quintics.
+                let mut goal = match self.data.task.moving_reference(t + sh.setpoint_lead) {
+                    Some(r) => r.0,
+                    None => self.data.planner.end(),
+                };
                 goal[3] = crate::kinematics::wrap_angle(goal[3]);
                 for k in 0..6 {
                     a[k] = (goal[k] - c[k]) / h[k];

@@ -8,6 +8,7 @@
 pub mod pick_place;
 pub mod reach;
 pub mod track;
+pub mod trajectory;
 
 use serde::{Deserialize, Serialize};
 
@@ -24,6 +25,7 @@ use crate::sim::Sim;
 pub use pick_place::PickPlaceConfig;
 pub use reach::ReachConfig;
 pub use track::TrackConfig;
+pub use trajectory::{PathShape, TrajectoryConfig};
 
 /// What a task is told at an agent-step boundary (on the true state).
 pub(crate) struct StepCtx<'a> {
@@ -57,10 +59,30 @@ pub(crate) struct StepEvents {
 /// schedule or of the agent's gripper, success, and the reference planner the analytic
 /// reference follows. One implementation per file; [`TaskState`] holds one of them.
 pub(crate) trait Task: Sized {
+    /// The action has a gripper component.
+    const HAS_GRIPPER: bool = false;
+    /// Measurement noise is on by default.
+    const NOISE_BY_DEFAULT: bool = false;
+    /// The default episode length (s).
+    fn episode_seconds(cfg: &EnvConfig) -> f64;
+    /// The tolerance band `(m, rad)` of the settling statistic.
+    fn tolerance(cfg: &EnvConfig) -> (f64, f64);
+    /// The reference planner's move time, the default of `setpoint`-mode quintics (s).
+    fn reference_move_time(cfg: &EnvConfig) -> f64;
+    /// Checks the task's own settings (called when the env is built for this task).
+    fn validate(_cfg: &EnvConfig, _model: &Model) -> Result<()> {
+        Ok(())
+    }
     /// Draws an episode: the initial state (at rest) and the task's state.
     fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self);
     /// The reference planner at reset, from the initial ζ.
     fn plan(&self, cfg: &EnvConfig, zeta0: [f64; 6]) -> ZetaTrajectory;
+    /// For a goal that moves continuously: the reference `(ζ, ζ̇, ζ̈)` at time `t`, which
+    /// the analytic reference follows instead of the planner (with its velocity and
+    /// acceleration as feedforward).
+    fn moving_reference(&self, _t: f64) -> Option<([f64; 6], [f64; 6], [f64; 6])> {
+        None
+    }
     /// The current goal pose and its ζ (its IK).
     fn goal(&self, schedule: Option<&Schedule>) -> (Pose, [f64; 6]);
     /// Before physics step `k` runs on `sim` at time `t` (bookkeeping at physics rate).
@@ -96,54 +118,138 @@ pub(crate) trait Task: Sized {
     }
 }
 
-/// The task state of one env: one [`Task`] of each kind.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub(crate) enum TaskState {
-    Reach(reach::Reach),
-    PickPlace(pick_place::PickPlace),
-    Track(track::Track),
-}
+/// The task registry: one line per task — variant, implementation, versioned id, short
+/// names. It declares [`TaskKind`], its ids and parsing, and [`TaskState`] with its dispatch;
+/// a task's behaviour lives in its own file behind the [`Task`] trait.
+macro_rules! tasks {
+    ($($variant:ident => $ty:ty, $id:literal, [$($alias:literal),*];)*) => {
+        /// Which task.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
+        pub enum TaskKind {
+            $(
+                #[doc = concat!("`", $id, "`.")]
+                #[serde(rename = $id)]
+                $variant,
+            )*
+        }
 
-/// Calls `$m` on the task inside a [`TaskState`]: the one place that lists every task.
-macro_rules! each_task {
-    ($state:expr, $t:ident => $e:expr) => {
-        match $state {
-            TaskState::Reach($t) => $e,
-            TaskState::PickPlace($t) => $e,
-            TaskState::Track($t) => $e,
+        impl TaskKind {
+            /// All tasks.
+            pub const ALL: [TaskKind; [$(stringify!($variant)),*].len()] = [$(TaskKind::$variant),*];
+
+            /// The versioned id, e.g. `Reach-v1`.
+            pub fn id(&self) -> &'static str {
+                match self {
+                    $(TaskKind::$variant => $id,)*
+                }
+            }
+
+            fn from_id(id: &str) -> Option<Self> {
+                match id {
+                    $($id $(| $alias)* => Some(TaskKind::$variant),)*
+                    _ => None,
+                }
+            }
+
+            /// Whether the action has a gripper component.
+            pub fn has_gripper(&self) -> bool {
+                match self {
+                    $(TaskKind::$variant => <$ty as Task>::HAS_GRIPPER,)*
+                }
+            }
+
+            /// Whether measurement noise is on by default.
+            pub(crate) fn noise_by_default(&self) -> bool {
+                match self {
+                    $(TaskKind::$variant => <$ty as Task>::NOISE_BY_DEFAULT,)*
+                }
+            }
+
+            /// The default episode length (s).
+            pub(crate) fn episode_seconds(&self, cfg: &EnvConfig) -> f64 {
+                match self {
+                    $(TaskKind::$variant => <$ty as Task>::episode_seconds(cfg),)*
+                }
+            }
+
+            /// The task's tolerance band `(m, rad)` of its settling statistic.
+            pub(crate) fn tolerance(&self, cfg: &EnvConfig) -> (f64, f64) {
+                match self {
+                    $(TaskKind::$variant => <$ty as Task>::tolerance(cfg),)*
+                }
+            }
+
+            /// The reference planner's move time, the default of `setpoint`-mode quintics (s).
+            pub(crate) fn reference_move_time(&self, cfg: &EnvConfig) -> f64 {
+                match self {
+                    $(TaskKind::$variant => <$ty as Task>::reference_move_time(cfg),)*
+                }
+            }
+
+            /// Checks the task's own settings.
+            pub(crate) fn validate(&self, cfg: &EnvConfig, model: &Model) -> Result<()> {
+                match self {
+                    $(TaskKind::$variant => <$ty as Task>::validate(cfg, model),)*
+                }
+            }
+        }
+
+        /// The task state of one env: one [`Task`] of each kind.
+        #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+        pub(crate) enum TaskState {
+            $($variant($ty),)*
+        }
+
+        /// Calls `$e` on the task inside a [`TaskState`].
+        macro_rules! each_task {
+            ($state:expr, $t:ident => $e:expr) => {
+                match $state {
+                    $(TaskState::$variant($t) => $e,)*
+                }
+            };
+        }
+
+        impl TaskState {
+            /// Which task this is.
+            pub(crate) fn kind(&self) -> TaskKind {
+                match self {
+                    $(TaskState::$variant(_) => TaskKind::$variant,)*
+                }
+            }
+
+            /// Draws an episode of `cfg.task`.
+            pub(crate) fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+                match cfg.task {
+                    $(TaskKind::$variant => {
+                        let (x, t) = <$ty as Task>::reset(cfg, model, rng);
+                        (x, TaskState::$variant(t))
+                    })*
+                }
+            }
         }
     };
 }
 
-impl TaskState {
-    /// Which task this is.
-    pub(crate) fn kind(&self) -> TaskKind {
-        match self {
-            TaskState::Reach(_) => TaskKind::Reach,
-            TaskState::PickPlace(_) => TaskKind::PickPlace,
-            TaskState::Track(_) => TaskKind::Track,
-        }
-    }
+tasks! {
+    Reach => reach::Reach, "Reach-v1", ["reach"];
+    PickPlace => pick_place::PickPlace, "PickPlace-v1", ["pick_place", "pickplace"];
+    Track => track::Track, "Track-v1", ["track"];
+    Trajectory => trajectory::Trajectory, "Trajectory-v0", ["trajectory"];
+}
 
-    /// Draws an episode of `cfg.task`.
-    pub(crate) fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
-        match cfg.task {
-            TaskKind::Reach => {
-                let (x, t) = reach::Reach::reset(cfg, model, rng);
-                (x, TaskState::Reach(t))
-            }
-            TaskKind::PickPlace => {
-                let (x, t) = pick_place::PickPlace::reset(cfg, model, rng);
-                (x, TaskState::PickPlace(t))
-            }
-            TaskKind::Track => {
-                let (x, t) = track::Track::reset(cfg, model, rng);
-                (x, TaskState::Track(t))
-            }
-        }
-    }
+/// Ids that were replaced, and by what.
+const RETIRED: [(&str, &str); 3] = [
+    ("Reach-v0", "Reach-v1"),
+    ("PickPlace-v0", "PickPlace-v1"),
+    ("Track-v0", "Track-v1"),
+];
+
+impl TaskState {
     pub(crate) fn plan(&self, cfg: &EnvConfig, zeta0: [f64; 6]) -> ZetaTrajectory {
         each_task!(self, t => t.plan(cfg, zeta0))
+    }
+    pub(crate) fn moving_reference(&self, t: f64) -> Option<([f64; 6], [f64; 6], [f64; 6])> {
+        each_task!(self, task => task.moving_reference(t))
     }
     pub(crate) fn goal(&self, schedule: Option<&Schedule>) -> (Pose, [f64; 6]) {
         each_task!(self, t => t.goal(schedule))
@@ -179,31 +285,6 @@ impl TaskState {
     }
 }
 
-impl TaskKind {
-    /// The task's tolerance band `(m, rad)` of its settling statistic.
-    pub(crate) fn tolerance(&self, cfg: &EnvConfig) -> (f64, f64) {
-        match self {
-            TaskKind::Reach => (cfg.reach.pos_tol, cfg.reach.ori_tol),
-            TaskKind::PickPlace => (cfg.pick_place.place_pos_tol, cfg.pick_place.place_ori_tol),
-            TaskKind::Track => (cfg.track.pos_tol, cfg.track.ori_tol),
-        }
-    }
-
-    /// The reference planner's move time, the default of `setpoint`-mode quintics (s).
-    pub(crate) fn reference_move_time(&self, cfg: &EnvConfig) -> f64 {
-        match self {
-            TaskKind::Reach => cfg.reach.reference_move_time,
-            TaskKind::PickPlace => cfg.pick_place.reference_move_time,
-            TaskKind::Track => cfg
-                .track
-                .scenario
-                .segments
-                .first()
-                .map_or(5.0, |g| g.move_time),
-        }
-    }
-}
-
 /// The randomised hover start of `Reach-v1` and `PickPlace-v1`: ±0.5 m, ±0.5 m, ±0.3 m around
 /// the arena centre, any yaw, joints ±0.5 rad around the arm hanging.
 pub(crate) fn hover_start(cfg: &EnvConfig, rng: &mut Rng) -> ([f64; 3], State) {
@@ -229,61 +310,28 @@ pub(crate) fn draw(rng: &mut Rng, v: [f64; 2]) -> f64 {
     }
 }
 
-/// Which task.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
-pub enum TaskKind {
-    /// `Reach-v1`.
-    #[serde(rename = "Reach-v1")]
-    Reach,
-    /// `PickPlace-v1`.
-    #[serde(rename = "PickPlace-v1")]
-    PickPlace,
-    /// `Track-v1`.
-    #[serde(rename = "Track-v1")]
-    Track,
-}
-
-impl TaskKind {
-    /// All tasks.
-    pub const ALL: [TaskKind; 3] = [TaskKind::Reach, TaskKind::PickPlace, TaskKind::Track];
-
-    /// The versioned id, e.g. `Reach-v1`.
-    pub fn id(&self) -> &'static str {
-        match self {
-            TaskKind::Reach => "Reach-v1",
-            TaskKind::PickPlace => "PickPlace-v1",
-            TaskKind::Track => "Track-v1",
-        }
-    }
-
-    /// Whether the action has a gripper component.
-    pub fn has_gripper(&self) -> bool {
-        matches!(self, TaskKind::PickPlace)
-    }
-}
-
 impl std::str::FromStr for TaskKind {
     type Err = Error;
     /// Accepts `Reach-v1`, `quadmanip/Reach-v1` and the short `reach` (likewise the others).
     fn from_str(s: &str) -> Result<Self> {
         let id = s.strip_prefix("quadmanip/").unwrap_or(s);
-        match id {
-            "Reach-v1" | "reach" => Ok(TaskKind::Reach),
-            "PickPlace-v1" | "pick_place" | "pickplace" => Ok(TaskKind::PickPlace),
-            "Track-v1" | "track" => Ok(TaskKind::Track),
-            "Reach-v0" | "PickPlace-v0" | "Track-v0" => Err(Error::input(
+        if let Some(t) = TaskKind::from_id(id) {
+            return Ok(t);
+        }
+        if let Some((_, new)) = RETIRED.iter().find(|(old, _)| *old == id) {
+            return Err(Error::input(
                 "task",
                 format!(
-                    "`{id}` was replaced by `{}-v1`: the observation is now measured over the \
-                     control period (see CHANGELOG.md)",
-                    id.trim_end_matches("-v0")
+                    "`{id}` was replaced by `{new}`: the observation is now measured over the \
+                     control period (see CHANGELOG.md)"
                 ),
-            )),
-            other => Err(Error::input(
-                "task",
-                format!("unknown task `{other}` (known: Reach-v1, PickPlace-v1, Track-v1)"),
-            )),
+            ));
         }
+        let known: Vec<&str> = TaskKind::ALL.iter().map(|t| t.id()).collect();
+        Err(Error::input(
+            "task",
+            format!("unknown task `{id}` (known: {})", known.join(", ")),
+        ))
     }
 }
 

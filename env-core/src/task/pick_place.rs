@@ -97,6 +97,16 @@ pub(crate) struct PickPlace {
 }
 
 impl Task for PickPlace {
+    const HAS_GRIPPER: bool = true;
+    fn episode_seconds(_cfg: &EnvConfig) -> f64 {
+        30.0
+    }
+    fn tolerance(cfg: &EnvConfig) -> (f64, f64) {
+        (cfg.pick_place.place_pos_tol, cfg.pick_place.place_ori_tol)
+    }
+    fn reference_move_time(cfg: &EnvConfig) -> f64 {
+        cfg.pick_place.reference_move_time
+    }
     fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
         let (p, x0) = hover_start(cfg, rng);
         let pc = &cfg.pick_place;

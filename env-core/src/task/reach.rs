@@ -59,6 +59,15 @@ pub(crate) struct Reach {
 }
 
 impl Task for Reach {
+    fn episode_seconds(_cfg: &EnvConfig) -> f64 {
+        10.0
+    }
+    fn tolerance(cfg: &EnvConfig) -> (f64, f64) {
+        (cfg.reach.pos_tol, cfg.reach.ori_tol)
+    }
+    fn reference_move_time(cfg: &EnvConfig) -> f64 {
+        cfg.reach.reference_move_time
+    }
     fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
         let (p, x0) = hover_start(cfg, rng);
         let (goal, goal_zeta) = cfg.reach.goal.sample(model, p, rng);

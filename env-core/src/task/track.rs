@@ -48,6 +48,20 @@ pub(crate) struct Track {
 }
 
 impl Task for Track {
+    const NOISE_BY_DEFAULT: bool = true;
+    fn episode_seconds(cfg: &EnvConfig) -> f64 {
+        cfg.track.scenario.duration
+    }
+    fn tolerance(cfg: &EnvConfig) -> (f64, f64) {
+        (cfg.track.pos_tol, cfg.track.ori_tol)
+    }
+    fn reference_move_time(cfg: &EnvConfig) -> f64 {
+        cfg.track
+            .scenario
+            .segments
+            .first()
+            .map_or(5.0, |g| g.move_time)
+    }
     fn reset(cfg: &EnvConfig, _model: &Model, _rng: &mut Rng) -> (State, Self) {
         let s = &cfg.track.scenario;
         (

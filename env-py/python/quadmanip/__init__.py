@@ -1,7 +1,8 @@
 """quadmanip: vectorised RL environments of the Quadrotor Manipulation System.
 
-``import quadmanip`` registers ``quadmanip/Reach-v1``, ``quadmanip/PickPlace-v1`` and
-``quadmanip/Track-v1`` with Gymnasium::
+``import quadmanip`` registers ``quadmanip/Reach-v1``, ``quadmanip/PickPlace-v1``,
+``quadmanip/Track-v1`` and ``quadmanip/Trajectory-v0`` with Gymnasium (every id of
+:func:`task_ids`)::
 
     import gymnasium as gym, quadmanip
     env = gym.make("quadmanip/Reach-v1", action_mode="dob", render_mode="rgb_array")
