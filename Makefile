@@ -48,17 +48,17 @@ demo: build python
 		--policy $(RESULTS)/runs/reach-ppo-demo --policy dob --policy dob:dob --policy fmrlc \
 		--out $(RESULTS)/benchmark-demo
 
-# Every learned-vs-DOB figure of the README: the benchmark of the shipped models/ against the
-# analytic controllers, written into the README's benchmark blocks; reports under
+# Every learned-vs-DOB figure of docs/benchmark.md: the benchmark of the shipped models/ against the
+# analytic controllers, written into its benchmark blocks; reports under
 # $(RESULTS)/benchmark/.
 benchmark: python
 	$(VPY) -m baselines.benchmark --task Reach-v1 --suite standard \
 		--policy models/reach-dob --policy models/reach-dob-seed1 --policy models/reach-dob-seed2 \
 		--policy dob --policy dob:dob --policy fmrlc \
-		--out $(RESULTS)/benchmark/reach --readme README.md
+		--out $(RESULTS)/benchmark/reach --readme docs/benchmark.md
 	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 \
 		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc --no-sweeps \
-		--out $(RESULTS)/benchmark/track --readme README.md
+		--out $(RESULTS)/benchmark/track --readme docs/benchmark.md
 
 fmt:
 	$(CARGO) fmt --all -- --check

@@ -56,7 +56,7 @@ enum OnOff {
 enum Command {
     /// Evaluates the reference policy on seeded episodes of an environment.
     Eval {
-        /// Task id: Reach-v1, PickPlace-v1, Track-v1 (or quadmanip/…).
+        /// Task id: Reach-v1, PickPlace-v1, Track-v1, Trajectory-v0 (or quadmanip/…).
         #[arg(long)]
         task: String,
         /// Action mode: motor, dob, setpoint (default: dob for --policy dob, setpoint for
