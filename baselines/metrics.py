@@ -20,7 +20,9 @@ aggregated over episodes with a bootstrap 95 % interval:
 - ``effort_above_hover_rms``: RMS of the applied inputs minus the hover inputs (N, N·m);
 - ``chattering_tv_per_s``: total variation of the applied inputs per second.
 
-``p95`` is numpy's linear-interpolation percentile, the one definition used everywhere.
+``mean`` and ``p95`` are the core's (``quadmanip_core::eval::summary`` through
+``quadmanip._native``): the one definition that ``quadmanip eval`` uses too — the finite values
+only, the percentile interpolating linearly like numpy's default.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from quadmanip import _native
+
 from .policies import Rollout
 
 STEADY_S = 2.0
@@ -39,16 +43,18 @@ RECOVERY_BAND_M = 0.01
 BOOTSTRAP_SEED = 20251215
 
 
+def _values(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).ravel())
+
+
 def p95(x: np.ndarray) -> float:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    return float(np.percentile(x, 95)) if x.size else math.nan
+    """The 95th percentile of the finite values (NaN if none), as ``quadmanip eval`` computes it."""
+    return _native.percentile(_values(x), 95.0)
 
 
 def mean(x: np.ndarray) -> float:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    return float(x.mean()) if x.size else math.nan
+    """The mean of the finite values (NaN if none), as ``quadmanip eval`` computes it."""
+    return _native.mean(_values(x))
 
 
 def last_goal(task: str, run: Rollout) -> tuple[np.ndarray, np.ndarray]:
@@ -114,7 +120,7 @@ def bootstrap_ci(
         return [math.nan, math.nan]
     idx = rng.integers(0, v.size, size=(reps, v.size))
     draws = np.array([stat(v[row]) for row in idx])
-    lo, hi = np.percentile(draws, [2.5, 97.5])
+    lo, hi = _native.percentile(_values(draws), 2.5), _native.percentile(_values(draws), 97.5)
     return [float(lo), float(hi)]
 
 

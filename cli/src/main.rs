@@ -4,15 +4,15 @@
 //! [--log-hz H] [--plant FILE.toml] --out DIR` runs the paper's §5 scenario and writes
 //! `DIR/trajectory.csv`, `DIR/summary.json` and a table on stdout.
 
+mod tables;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use quadmanip_core::batch::{AutoReset, Batch};
-use quadmanip_core::control::{
-    ControllerKind, DobGains, FmrlcGains, GainPreset, eq33_check, eq33_table,
-};
+use quadmanip_core::control::{ControllerKind, DobGains, FmrlcGains, GainPreset, eq33_check};
 use quadmanip_core::env::{ActionMode, EnvConfig, SeedStream};
 use quadmanip_core::eval::evaluate_reference;
 use quadmanip_core::scenario::{ScenarioConfig, run_controller, run_dob, write_trajectory_csv};
@@ -281,7 +281,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                         .map_err(|e| Error::Parse(e.to_string()))?
                 );
             } else {
-                print!("{}", bench::table(&report));
+                print!("{}", tables::bench(&report));
             }
             Ok(())
         }
@@ -337,7 +337,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 println!(
                     "eq. (33) for the `{name}` gains on the qms plant, over the paper scenario's set points:"
                 );
-                print!("{}", eq33_table(&checks));
+                print!("{}", tables::eq33(&checks));
             }
             Ok(())
         }
@@ -403,7 +403,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 path: sp.display().to_string(),
                 reason: e.to_string(),
             })?;
-            print!("{}", result.summary.table());
+            print!("{}", tables::scenario(&result.summary));
             println!(
                 "wrote {} and {}",
                 out.join("trajectory.csv").display(),

@@ -46,26 +46,43 @@ pub struct EvalReport {
     pub outcomes: BTreeMap<String, usize>,
 }
 
-fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
+/// The statistics of every report (`quadmanip eval` here, `baselines.metrics` in Python
+/// through the bindings): one definition of the mean and of the percentiles. Non-finite
+/// values are left out (an episode with no value); with none left the result is NaN.
+pub mod summary {
+    fn finite(v: &[f64]) -> Vec<f64> {
+        v.iter().copied().filter(|x| x.is_finite()).collect()
+    }
+
+    /// The mean of the finite values.
+    pub fn mean(v: &[f64]) -> f64 {
+        let f = finite(v);
+        if f.is_empty() {
+            f64::NAN
+        } else {
+            f.iter().sum::<f64>() / f.len() as f64
+        }
+    }
+
+    /// The `q`-th percentile (0 ≤ q ≤ 100) of the finite values, interpolating linearly
+    /// between order statistics (numpy's default method); NaN for a `q` out of range.
+    pub fn percentile(v: &[f64], q: f64) -> f64 {
+        let mut s = finite(v);
+        if s.is_empty() || !(0.0..=100.0).contains(&q) {
+            return f64::NAN;
+        }
+        s.sort_by(f64::total_cmp);
+        let pos = q / 100.0 * (s.len() as f64 - 1.0);
+        let (lo, frac) = (pos.floor() as usize, pos.fract());
+        let hi = (lo + 1).min(s.len() - 1);
+        s[lo] + frac * (s[hi] - s[lo])
     }
 }
 
-/// The 95th percentile with linear interpolation between order statistics — numpy's
-/// default, the definition `baselines.metrics.p95` uses too.
+use summary::{mean, percentile};
+
 fn p95(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let pos = 0.95 * (s.len() as f64 - 1.0);
-    let (lo, frac) = (pos.floor() as usize, pos.fract());
-    let hi = (lo + 1).min(s.len() - 1);
-    s[lo] + frac * (s[hi] - s[lo])
+    percentile(v, 95.0)
 }
 
 /// Aggregates finished episodes.
@@ -162,5 +179,13 @@ mod tests {
         assert!((super::p95(&v) - 9.55).abs() < 1e-12);
         assert_eq!(super::p95(&[3.0]), 3.0);
         assert!(super::p95(&[]).is_nan());
+        // Non-finite values are left out; the ends are the extremes, the middle the median.
+        use super::summary::{mean, percentile};
+        let w = [4.0, f64::NAN, 1.0, f64::INFINITY, 2.0];
+        assert_eq!(mean(&w), 7.0 / 3.0);
+        assert_eq!(percentile(&w, 0.0), 1.0);
+        assert_eq!(percentile(&w, 50.0), 2.0);
+        assert_eq!(percentile(&w, 100.0), 4.0);
+        assert!(percentile(&w, 101.0).is_nan() && mean(&[f64::NAN]).is_nan());
     }
 }

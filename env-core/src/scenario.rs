@@ -9,7 +9,6 @@
 //! run at 1 kHz by default.
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_3, FRAC_PI_4, PI};
-use std::io::Write;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -626,80 +625,12 @@ fn log_row(sim: &Sim, t: f64, target: &EePose, u: &Inputs, zeta_ref: &[f64; 6]) 
 
 /// Writes `trajectory.csv` with [`TRAJECTORY_COLUMNS`].
 pub fn write_trajectory_csv(path: &Path, rows: &[LogRow]) -> Result<()> {
-    let f = std::fs::File::create(path).map_err(|e| Error::io(path.display().to_string(), e))?;
-    let mut w = std::io::BufWriter::new(f);
-    let io = |e: std::io::Error| Error::io(path.display().to_string(), e);
-    writeln!(w, "{}", TRAJECTORY_COLUMNS.join(",")).map_err(io)?;
+    let io = |e: csv::Error| Error::io(path.display().to_string(), e);
+    let mut w = csv::Writer::from_path(path).map_err(io)?;
+    w.write_record(TRAJECTORY_COLUMNS).map_err(io)?;
     for r in rows {
-        let line: Vec<String> = r.iter().map(|v| format!("{v}")).collect();
-        writeln!(w, "{}", line.join(",")).map_err(io)?;
+        w.serialize(&r[..]).map_err(io)?;
     }
-    w.flush().map_err(io)
-}
-
-impl Summary {
-    /// A readable table.
-    pub fn table(&self) -> String {
-        use std::fmt::Write as _;
-        let mut s = String::new();
-        let _ = writeln!(
-            s,
-            "paper scenario: controller {} ({} gains), noise {}, seed {}",
-            self.controller,
-            self.gains,
-            if self.noise { "on" } else { "off" },
-            self.seed
-        );
-        let _ = writeln!(
-            s,
-            "{:<4} {:>12} {:>11} {:>11} {:>10} {:>8} {:>8} {:>8}",
-            "seg",
-            "span [s]",
-            "pos err mm",
-            "ori err deg",
-            "settle s",
-            "sat rot",
-            "sat j1",
-            "sat j2"
-        );
-        for g in &self.segments {
-            let _ = writeln!(
-                s,
-                "{:<4} {:>12} {:>11.2} {:>11.2} {:>10} {:>8} {:>8} {:>8}",
-                g.index,
-                format!("{:.0}-{:.0}", g.span[0], g.span[1]),
-                g.final_pos_err_m.map_or(f64::NAN, |v| v * 1e3),
-                g.final_ori_err_rad.map_or(f64::NAN, f64::to_degrees),
-                g.settling_time_s
-                    .map_or("never".to_string(), |v| format!("{v:.2}")),
-                g.saturation.rotor,
-                g.saturation.joint1,
-                g.saturation.joint2
-            );
-        }
-        for e in &self.events {
-            let _ = writeln!(
-                s,
-                "{:<8} at {:>5.1} s: peak deviation {:>7.2} mm, back within 1 cm after {}",
-                e.kind,
-                e.time,
-                e.peak_deviation_m * 1e3,
-                e.recovery_time_s
-                    .map_or("never".to_string(), |v| format!("{v:.2} s"))
-            );
-        }
-        let _ = writeln!(
-            s,
-            "thrust range [{:.2}, {:.2}] N, max |joint torque| {:.3} N·m, controller call {:.0} ns (mean of {})",
-            self.thrust_range_n[0],
-            self.thrust_range_n[1],
-            self.max_joint_torque_nm,
-            self.mean_controller_ns,
-            self.controller_calls
-        );
-        if let Some(d) = &self.diverged {
-            let _ = writeln!(s, "DIVERGED: {d}");
-        }
-        s
-    }
+    w.flush()
+        .map_err(|e| Error::io(path.display().to_string(), e))
 }

@@ -26,6 +26,7 @@ use pyo3::types::{PyBytes, PyDict, PyType};
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
 use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats};
+use quadmanip_core::eval::summary;
 use quadmanip_core::kinematics::{IkOptions, Pose, fk, ik};
 use quadmanip_core::output::{STEP_COLUMNS, Values};
 use quadmanip_core::task::TaskKind;
@@ -782,6 +783,29 @@ fn register_fork_hook() {
 }
 
 /// Native module.
+/// The mean of the finite values of `values` (NaN if none): the one definition of every
+/// report, `quadmanip eval`'s and `baselines.metrics`'.
+#[pyfunction]
+fn mean(values: PyReadonlyArray1<'_, f64>) -> f64 {
+    match values.as_slice() {
+        Ok(v) => summary::mean(v),
+        Err(_) => summary::mean(&values.as_array().to_vec()),
+    }
+}
+
+/// The `q`-th percentile (0..=100) of the finite values of `values`, interpolating linearly
+/// (numpy's default); NaN if none are finite.
+#[pyfunction]
+fn percentile(values: PyReadonlyArray1<'_, f64>, q: f64) -> PyResult<f64> {
+    if !(0.0..=100.0).contains(&q) {
+        return Err(input_err("q", format!("must be in [0, 100], got {q}")));
+    }
+    Ok(match values.as_slice() {
+        Ok(v) => summary::percentile(v, q),
+        Err(_) => summary::percentile(&values.as_array().to_vec(), q),
+    })
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     register_fork_hook();
@@ -794,6 +818,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(step_columns, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(paper_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(mean, m)?)?;
+    m.add_function(wrap_pyfunction!(percentile, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

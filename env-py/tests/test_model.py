@@ -163,3 +163,19 @@ def test_urdf_and_config_round_trip(model):
         quadmanip.Model(config_toml=toml.replace("mass = 0.085", "mass = -0.085"))
     with pytest.raises(errors.ConfigError):
         quadmanip.Model("nope")
+
+
+def test_the_report_statistics_are_numpys_on_the_finite_values():
+    from quadmanip import _native
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 100, 1001):
+        x = rng.normal(size=n) * 10.0
+        for q in (0.0, 2.5, 50.0, 95.0, 97.5, 100.0):
+            assert abs(_native.percentile(x, q) - np.percentile(x, q)) <= 1e-12 * max(1.0, abs(x).max())
+        assert abs(_native.mean(x) - x.mean()) <= 1e-12 * max(1.0, abs(x).max())
+        y = np.concatenate([x, [np.nan, np.inf, -np.inf]])
+        assert _native.percentile(y, 95.0) == _native.percentile(x, 95.0)
+    assert np.isnan(_native.mean(np.array([np.nan]))) and np.isnan(_native.percentile(np.array([]), 50.0))
+    with pytest.raises(quadmanip.errors.InvalidInputError, match="`q`"):
+        _native.percentile(np.ones(3), 101.0)

@@ -11,7 +11,7 @@ pub mod trajectory;
 pub use dob::{DobChannel, DobController, DobGains, DobOutput, GainPreset, sigma_loop_and_mix};
 pub use fmrlc::{FmrlcChannel, FmrlcController, FmrlcGains};
 pub use mixer::{MixerOutput, mix};
-pub use stability::{ChannelCheck, eq33_check, eq33_table};
+pub use stability::{ChannelCheck, eq33_check};
 pub use trajectory::{Quintic, ZetaTrajectory, replanning_lag};
 
 use serde::{Deserialize, Serialize};

@@ -100,36 +100,6 @@ pub fn eq33_check(
         .collect()
 }
 
-/// A readable table of [`eq33_check`].
-pub fn eq33_table(checks: &[ChannelCheck]) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{:<7} {:>7} {:>17} {:>15} {:>8} {:>7} {:>4} {:>7} {:>7} {:>4}",
-        "channel", "M_n", "M_ii range", "rho range", "rho*g", "g_v/2", "ok", "1/rho", "bound", "ok"
-    );
-    for c in checks {
-        let _ = writeln!(
-            s,
-            "{:<7} {:>7.4} {:>8.5}-{:<8.5} {:>7.2}-{:<7.2} {:>8.2} {:>7.1} {:>4} {:>7.2} {:>7.2} {:>4}",
-            c.channel,
-            c.mn,
-            c.m_range[0],
-            c.m_range[1],
-            c.rho_range[0],
-            c.rho_range[1],
-            c.rho_g_max,
-            c.gv_half,
-            if c.bandwidth_ok { "yes" } else { "NO" },
-            c.inv_rho_max,
-            c.robustness_bound,
-            if c.robustness_ok { "yes" } else { "NO" },
-        );
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
