@@ -585,3 +585,80 @@ fn reset_par(
         .collect::<Result<Vec<()>>>()
         .map(|_| ())
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::env::ActionMode;
+    use crate::task::TaskKind;
+
+    fn batch(autoreset: AutoReset) -> Batch {
+        let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+        cfg.episode_seconds = 0.1; // 5 steps
+        Batch::new(cfg, 3, 1, autoreset, None).unwrap()
+    }
+
+    #[test]
+    fn fnv1a_matches_the_reference_vectors() {
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn buffers_fit_only_their_own_sizes() {
+        let b = Buffers::new(3, 5, 2);
+        assert!(b.fits(3, 5, 2));
+        assert!(!b.fits(3, 5, 3) && !b.fits(2, 5, 2) && !b.fits(3, 4, 2));
+    }
+
+    #[test]
+    fn next_step_resets_on_the_step_after_the_end_and_ignores_its_action() {
+        let mut b = batch(AutoReset::NextStep);
+        let a = b.reference_actions().to_vec();
+        for _ in 0..5 {
+            b.step(&a).unwrap();
+        }
+        assert!(
+            b.truncated().iter().all(|&t| t),
+            "the 5th step is the time limit"
+        );
+        assert!((0..3).all(|i| !b.was_reset(i)));
+        // Any action: the ended envs reset instead of stepping.
+        let wild = vec![1.0f32; a.len()];
+        b.step(&wild).unwrap();
+        assert!((0..3).all(|i| b.was_reset(i) && !b.has_final(i)));
+        assert!(b.rewards().iter().all(|&r| r == 0.0));
+        assert!(b.terminated().iter().chain(b.truncated()).all(|&f| !f));
+        assert!(b.envs.iter().all(|e| e.steps() == 0));
+    }
+
+    #[test]
+    fn same_step_keeps_the_final_observation_and_disabled_refuses_to_step_an_ended_env() {
+        let mut b = batch(AutoReset::SameStep);
+        let a = b.reference_actions().to_vec();
+        for _ in 0..4 {
+            b.step(&a).unwrap();
+        }
+        let before = b.observations().to_vec();
+        b.step(&a).unwrap();
+        assert!((0..3).all(|i| b.has_final(i) && b.truncated()[i]));
+        assert_ne!(b.final_observations(), b.observations());
+        assert_ne!(b.observations(), &before[..]);
+
+        let mut d = batch(AutoReset::Disabled);
+        for _ in 0..5 {
+            d.step(&a).unwrap();
+        }
+        let e = d.step(&a).unwrap_err().to_string();
+        assert!(e.contains("reset"), "{e}");
+        assert!(
+            d.reset_masked(&[true, false], None).is_err(),
+            "a mask of the wrong length"
+        );
+        d.reset_masked(&[true, true, true], None).unwrap();
+        d.step(&a).unwrap();
+    }
+}

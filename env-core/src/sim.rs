@@ -271,3 +271,126 @@ impl Sim {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    fn sim(motor_lag: bool) -> Sim {
+        let mut p = crate::model::PlantConfig::qms();
+        p.rotors.motor_lag = motor_lag;
+        let model = Arc::new(Model::new(p).unwrap());
+        let x0 = State::at_rest(
+            nalgebra::Vector3::new(0.0, 0.0, 1.0),
+            0.3,
+            [std::f64::consts::FRAC_PI_2, 0.0],
+        );
+        Sim::new(model, SimConfig::default(), x0).unwrap()
+    }
+
+    fn hover(s: &Sim) -> Inputs {
+        Inputs {
+            rotor: [s.model().total_mass(s.payload()) * s.model().config.gravity / 4.0; 4],
+            joint: [0.0; 2],
+        }
+    }
+
+    #[test]
+    fn the_hover_thrust_of_the_held_payload_holds_the_vehicle_at_rest() {
+        for kg in [0.0, 0.15] {
+            let mut s = sim(false);
+            s.set_payload(kg).unwrap();
+            let u = hover(&s);
+            let z0 = s.state().pos_world().z;
+            for _ in 0..100 {
+                s.step(&u, &Wrench::default()).unwrap();
+            }
+            // The arm hangs under the centre: no torque, so only rounding moves it.
+            assert!((s.state().pos_world().z - z0).abs() < 1e-9, "{kg} kg");
+            assert!(s.state().vel_world().norm() < 1e-9);
+            // Too little thrust for the payload: it sinks.
+            let mut light = sim(false);
+            light.set_payload(kg + 0.1).unwrap();
+            for _ in 0..100 {
+                light.step(&u, &Wrench::default()).unwrap();
+            }
+            assert!(light.state().pos_world().z < z0 - 1e-3);
+        }
+    }
+
+    #[test]
+    fn commands_beyond_the_actuators_act_as_their_saturation() {
+        let (mut a, mut b) = (sim(false), sim(false));
+        let r = &a.model().config.rotors;
+        let tl = a.model().config.joints.torque_limit;
+        let wild = Inputs {
+            rotor: [
+                1e3,
+                -5.0,
+                r.thrust_max + 1.0,
+                0.5 * (r.thrust_min + r.thrust_max),
+            ],
+            joint: [10.0 * tl, -10.0 * tl],
+        };
+        let sat = wild.saturated(a.model());
+        assert_eq!(a.applied_inputs(&wild), sat);
+        assert!(
+            sat.rotor
+                .iter()
+                .all(|f| (r.thrust_min..=r.thrust_max).contains(f))
+        );
+        assert_eq!(sat.joint, [tl, -tl]);
+        for _ in 0..20 {
+            a.step(&wild, &Wrench::default()).unwrap();
+            b.step_saturated(&sat, &Wrench::default()).unwrap();
+        }
+        assert_eq!(a.state(), b.state(), "bit for bit");
+    }
+
+    #[test]
+    fn the_motor_lag_is_first_order_with_its_time_constant() {
+        let mut s = sim(true);
+        let tm = s.model().config.rotors.motor_time_constant;
+        let f0 = s.rotor_thrust()[0];
+        let mut u = hover(&s);
+        u.rotor = [f0 + 1.0; 4];
+        let steps = (tm / s.config().dt).round() as usize;
+        for _ in 0..steps {
+            s.step(&u, &Wrench::default()).unwrap();
+        }
+        // After one time constant 1 − 1/e of the step is reached.
+        let reached = s.rotor_thrust()[0] - f0;
+        assert!(
+            (reached - (1.0 - (-1.0f64).exp())).abs() < 1e-9,
+            "{reached}"
+        );
+        // What the plant applies is the lagged thrust, not the command.
+        assert_eq!(s.applied_inputs(&u).rotor, s.rotor_thrust());
+    }
+
+    #[test]
+    fn a_diverging_step_is_an_error_that_keeps_the_last_good_state() {
+        let mut s = sim(false);
+        let before = *s.state();
+        let t = s.time();
+        let push = Wrench {
+            force_world: nalgebra::Vector3::new(1e9, 0.0, 0.0),
+            torque_world: nalgebra::Vector3::zeros(),
+        };
+        let e = s.step(&hover(&s), &push).unwrap_err();
+        assert!(matches!(e, Error::Diverged(_)), "{e}");
+        assert_eq!(*s.state(), before);
+        assert_eq!(s.time(), t);
+        // Non-finite inputs and payloads are refused the same way.
+        let mut nan = hover(&s);
+        nan.joint[1] = f64::NAN;
+        assert!(matches!(
+            s.step(&nan, &Wrench::default()),
+            Err(Error::InvalidInput { .. })
+        ));
+        assert!(s.set_payload(-1.0).is_err() && s.set_payload(f64::INFINITY).is_err());
+        assert_eq!(*s.state(), before);
+    }
+}
