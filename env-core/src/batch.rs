@@ -36,20 +36,42 @@ pub enum AutoReset {
     Disabled,
 }
 
+impl AutoReset {
+    /// Every mode.
+    pub const ALL: [AutoReset; 3] = [
+        AutoReset::NextStep,
+        AutoReset::SameStep,
+        AutoReset::Disabled,
+    ];
+
+    /// The mode's name (`next_step`, `same_step`, `disabled`): the one spelling of every
+    /// interface.
+    pub fn name(&self) -> &'static str {
+        match self {
+            AutoReset::NextStep => "next_step",
+            AutoReset::SameStep => "same_step",
+            AutoReset::Disabled => "disabled",
+        }
+    }
+}
+
 impl std::str::FromStr for AutoReset {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        match s.to_ascii_lowercase().replace('-', "_").as_str() {
-            "next_step" => Ok(AutoReset::NextStep),
-            "same_step" => Ok(AutoReset::SameStep),
-            "disabled" => Ok(AutoReset::Disabled),
-            other => Err(Error::input(
-                "autoreset_mode",
-                format!(
-                    "unknown auto-reset mode `{other}` (known: next_step, same_step, disabled)"
-                ),
-            )),
-        }
+        let want = s.to_ascii_lowercase().replace('-', "_");
+        AutoReset::ALL
+            .into_iter()
+            .find(|m| m.name() == want)
+            .ok_or_else(|| {
+                let known: Vec<&str> = AutoReset::ALL.iter().map(|m| m.name()).collect();
+                Error::input(
+                    "autoreset_mode",
+                    format!(
+                        "unknown auto-reset mode `{want}` (known: {})",
+                        known.join(", ")
+                    ),
+                )
+            })
     }
 }
 

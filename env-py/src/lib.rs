@@ -25,7 +25,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyType};
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
-use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats};
+use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats, Termination};
 use quadmanip_core::eval::summary;
 use quadmanip_core::kinematics::{IkOptions, Pose, fk, ik};
 use quadmanip_core::output::{STEP_COLUMNS, Values};
@@ -191,11 +191,7 @@ impl PyVecEnv {
     /// Auto-reset mode name.
     #[getter]
     fn autoreset(&self) -> &'static str {
-        match self.batch.autoreset() {
-            AutoReset::NextStep => "next_step",
-            AutoReset::SameStep => "same_step",
-            AutoReset::Disabled => "disabled",
-        }
+        self.batch.autoreset().name()
     }
     /// The spaces as JSON.
     fn spec_json(&self) -> PyResult<String> {
@@ -689,6 +685,12 @@ fn episode_fields() -> Vec<&'static str> {
     EpisodeStats::FIELDS.to_vec()
 }
 
+/// Termination reasons by wire code (`termination` column: code i is entry i, −1 none).
+#[pyfunction]
+fn termination_reasons() -> Vec<&'static str> {
+    Termination::ALL.iter().map(|t| t.name()).collect()
+}
+
 /// Action modes known to the core.
 #[pyfunction]
 fn action_modes() -> Vec<&'static str> {
@@ -813,6 +815,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;
     m.add_function(wrap_pyfunction!(action_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(termination_reasons, m)?)?;
     m.add_function(wrap_pyfunction!(episode_fields, m)?)?;
     m.add_function(wrap_pyfunction!(observation_layout, m)?)?;
     m.add_function(wrap_pyfunction!(step_columns, m)?)?;

@@ -200,14 +200,6 @@ pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Ve
     Ok(bytemuck::pod_collect_to_vec(&t.data))
 }
 
-fn autoreset_name(a: AutoReset) -> &'static str {
-    match a {
-        AutoReset::NextStep => "next_step",
-        AutoReset::SameStep => "same_step",
-        AutoReset::Disabled => "disabled",
-    }
-}
-
 fn spec_of(id: &str, b: &Batch) -> Spec {
     let s = b.spec();
     Spec {
@@ -215,7 +207,7 @@ fn spec_of(id: &str, b: &Batch) -> Spec {
         task: s.task.id().into(),
         action_mode: s.action_mode.name().into(),
         num_envs: b.len() as u32,
-        autoreset: autoreset_name(b.autoreset()).into(),
+        autoreset: b.autoreset().name().into(),
         observation: Some(Space {
             dtype: "float32".into(),
             shape: vec![s.obs_dim as u64],

@@ -21,18 +21,21 @@ pub enum Termination {
 }
 
 impl Termination {
+    /// Every reason, in wire-code order (code `i` is `ALL[i]`).
+    pub const ALL: [Termination; 6] = [
+        Termination::Success,
+        Termination::Crash,
+        Termination::Tilt,
+        Termination::OutOfBounds,
+        Termination::Diverged,
+        Termination::Dropped,
+    ];
+
     /// Wire code of an optional reason (bindings and the gRPC protocol): −1 none, 0 success,
     /// 1 crash, 2 tilt, 3 out_of_bounds, 4 diverged, 5 dropped.
     pub fn code_of(t: Option<Termination>) -> i8 {
-        match t {
-            None => -1,
-            Some(Termination::Success) => 0,
-            Some(Termination::Crash) => 1,
-            Some(Termination::Tilt) => 2,
-            Some(Termination::OutOfBounds) => 3,
-            Some(Termination::Diverged) => 4,
-            Some(Termination::Dropped) => 5,
-        }
+        t.and_then(|t| Termination::ALL.iter().position(|&x| x == t))
+            .map_or(-1, |i| i as i8)
     }
 
     /// Snake-case name.
@@ -44,6 +47,21 @@ impl Termination {
             Termination::OutOfBounds => "out_of_bounds",
             Termination::Diverged => "diverged",
             Termination::Dropped => "dropped",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_codes_index_the_reasons_and_names_are_the_serde_names() {
+        assert_eq!(Termination::code_of(None), -1);
+        for (i, t) in Termination::ALL.iter().enumerate() {
+            assert_eq!(Termination::code_of(Some(*t)), i as i8);
+            let json = serde_json::to_string(t).unwrap_or_default();
+            assert_eq!(json, format!("\"{}\"", t.name()));
         }
     }
 }

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from ._native import episode_fields, step_columns
+from ._native import episode_fields, step_columns, termination_reasons
 
-TERMINATION_REASONS = ("success", "crash", "tilt", "out_of_bounds", "diverged", "dropped")
+TERMINATION_REASONS = tuple(termination_reasons())  # by wire code, from the core
 EPISODE_FIELDS = tuple(episode_fields())  # columns of the episode_stats output, from the core
 COLUMNS = tuple(name for name, _, _ in step_columns())
 
