@@ -2,6 +2,7 @@
 graceful shutdown, and SB3 training through the remote VecEnv."""
 
 import os
+import pickle
 import signal
 import threading
 import time
@@ -32,6 +33,11 @@ def test_remote_is_bitwise_identical_to_in_process(server):
         assert r[4]["reference_action"].tobytes() == loc[4]["reference_action"].tobytes()
     frame = rv.unwrapped.render_env(0)
     assert frame.shape == (360, 480, 3)
+    # Saved states live with the batch: a remote one refuses them by type (pickling too).
+    with pytest.raises(quadmanip.errors.QuadmanipError, match="remote"):
+        rv.unwrapped.get_state()
+    with pytest.raises(quadmanip.errors.QuadmanipError, match="remote"):
+        pickle.dumps(rv.unwrapped)
     rv.close()
 
 
