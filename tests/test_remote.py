@@ -234,3 +234,24 @@ def test_a_client_killed_mid_stream_frees_its_session(server):
         time.sleep(0.05)
     else:
         pytest.fail("the killed client's session is still open")
+
+
+def test_python_reflection_client_lists_every_service(server):
+    # grpcio-reflection speaks grpc.reflection.v1alpha only; the server serves v1 too.
+    import grpc
+    from google.protobuf.descriptor_pool import DescriptorPool
+    from grpc_reflection.v1alpha.proto_reflection_descriptor_database import ProtoReflectionDescriptorDatabase
+
+    with grpc.insecure_channel(server.address) as channel:
+        db = ProtoReflectionDescriptorDatabase(channel)
+        services = set(db.get_services())
+        assert {
+            "quadmanip.v1.EnvService",
+            "grpc.health.v1.Health",
+            "grpc.reflection.v1.ServerReflection",
+            "grpc.reflection.v1alpha.ServerReflection",
+        } <= services, services
+        pool = DescriptorPool(db)
+        step = pool.FindServiceByName("quadmanip.v1.EnvService").methods_by_name["Step"]
+        assert step.input_type.full_name == "quadmanip.v1.StepRequest"
+        assert pool.FindServiceByName("grpc.health.v1.Health").methods_by_name["Check"]

@@ -643,9 +643,19 @@ pub async fn serve(
     });
     let (reporter, health) = tonic_health::server::health_reporter();
     reporter.set_serving::<EnvServiceServer<EnvServer>>().await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+    // Reflection in both versions (grpcurl speaks v1, Python's grpcio-reflection v1alpha),
+    // each listing every service served here: the env, health and both reflections.
+    let described = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection = described()
+        .register_encoded_file_descriptor_set(tonic_reflection::pb::v1alpha::FILE_DESCRIPTOR_SET)
         .build_v1()?;
+    let reflection_v1alpha = described()
+        .register_encoded_file_descriptor_set(tonic_reflection::pb::v1::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
     let max = limits.max_message_bytes;
     let env = tonic::service::interceptor::InterceptedService::new(
         EnvServiceServer::new(server)
@@ -669,6 +679,7 @@ pub async fn serve(
     builder
         .add_service(health)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(env)
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await?;
