@@ -255,3 +255,23 @@ def test_python_reflection_client_lists_every_service(server):
         step = pool.FindServiceByName("quadmanip.v1.EnvService").methods_by_name["Step"]
         assert step.input_type.full_name == "quadmanip.v1.StepRequest"
         assert pool.FindServiceByName("grpc.health.v1.Health").methods_by_name["Check"]
+
+
+@pytest.mark.parametrize("streaming", [False, True])
+def test_a_server_that_stops_answering_raises_after_the_timeout(make_server, streaming):
+    srv = make_server()
+    with pytest.raises(errors.ConfigError, match="`timeout`"):
+        remote.make_vec(srv.address, "quadmanip/Reach-v1", timeout=-1.0)
+    venv = remote.make_vec(srv.address, "quadmanip/Reach-v1", num_envs=2, streaming=streaming, timeout=1.0)
+    venv.reset(seed=0)
+    venv.step(venv.unwrapped.reference_actions())
+    os.kill(srv.proc.pid, signal.SIGSTOP)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(errors.ServerUnavailableError):
+            venv.step(venv.unwrapped.reference_actions())
+        waited = time.monotonic() - t0
+        assert 0.9 <= waited < 10.0, waited
+    finally:
+        os.kill(srv.proc.pid, signal.SIGCONT)
+    venv.close()

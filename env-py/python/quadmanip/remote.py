@@ -12,8 +12,10 @@ travel as packed little-endian bytes. A token is sent as ``authorization: Bearer
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
+import threading
 from typing import TYPE_CHECKING, Any
 
 import grpc
@@ -111,6 +113,10 @@ class RemoteBatch:
         streaming: bool = False,
         root_certificates: bytes | None = None,
     ) -> None:
+        if timeout is not None and (
+            isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not 0 < timeout < math.inf
+        ):
+            raise errors.ConfigError(f"invalid configuration: `timeout`: must be > 0 s or None, got {timeout!r}")
         opts = [
             ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
             ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
@@ -160,11 +166,23 @@ class RemoteBatch:
         self._closed = False
         # Streaming: one bidirectional StreamStep call carries every step (no per-call
         # set-up); the server closes the session when the stream ends.
+        # A reader thread hands the responses over, so that each step waits at most `timeout`
+        # for its answer (a stream has no per-message deadline of its own).
         self._requests: queue.Queue | None = None
         self._responses = None
+        self._inbox: queue.Queue = queue.Queue()
         if streaming:
             self._requests = queue.Queue()
             self._responses = self._stub.StreamStep(iter(self._requests.get, None), metadata=self._md)
+            threading.Thread(target=self._read_stream, name="quadmanip-stream", daemon=True).start()
+
+    def _read_stream(self) -> None:
+        try:
+            for r in self._responses:
+                self._inbox.put(r)
+        except grpc.RpcError as e:
+            self._inbox.put(e)
+        self._inbox.put(None)
 
     def _call(self, fn, req):
         if getattr(self, "_closed", False):
@@ -216,9 +234,20 @@ class RemoteBatch:
                 raise errors.RemoteError("this remote env is closed", "CANCELLED")
             self._requests.put(req)
             try:
-                r = next(self._responses)
-            except grpc.RpcError as e:
-                _raise(e)
+                got = self._inbox.get(timeout=self._timeout)
+            except queue.Empty:
+                # The server stopped answering: end the stream and say so.
+                self._closed = True
+                self._responses.cancel()
+                self._channel.close()
+                raise errors.ServerUnavailableError(
+                    f"no step response within {self._timeout} s (the stream is closed)", "DEADLINE_EXCEEDED"
+                ) from None
+            if isinstance(got, grpc.RpcError):
+                _raise(got)
+            if got is None:
+                raise errors.RemoteError("the server ended the stream", "CANCELLED")
+            r = got
         else:
             r = self._call(self._stub.Step, req)
         # Decoded once: every column the core declares, by its name.
@@ -242,7 +271,7 @@ class RemoteBatch:
         return _array(t)
 
     def close(self) -> None:
-        if self._closed:
+        if getattr(self, "_closed", True):
             return
         self._closed = True
         if self._requests is not None:
@@ -271,10 +300,13 @@ def make_vec(
     render_mode: str | None = None,
     streaming: bool = False,
     root_certificates: bytes | None = None,
+    timeout: float | None = 60.0,
     **config: Any,
 ) -> QuadmanipVectorEnv:
     """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``);
-    ``streaming=True`` steps over one bidirectional stream instead of unary calls."""
+    ``streaming=True`` steps over one bidirectional stream instead of unary calls. Every call,
+    and every streamed step, waits at most ``timeout`` seconds (``None``: forever) and then
+    raises :class:`~quadmanip.errors.ServerUnavailableError`."""
     backend = RemoteBatch(
         address,
         _task_id(env_id),
@@ -284,6 +316,7 @@ def make_vec(
         autoreset_mode,
         _config_json(config),
         token,
+        timeout=timeout,
         streaming=streaming,
         root_certificates=root_certificates,
     )
@@ -306,6 +339,7 @@ def make_sb3_vec_env(
     token: str | None = None,
     render_mode: str | None = None,
     root_certificates: bytes | None = None,
+    timeout: float | None = 60.0,
     **config: Any,
 ) -> QuadmanipSB3VecEnv:
     """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`)."""
@@ -318,6 +352,7 @@ def make_sb3_vec_env(
         "same_step",
         _config_json(config),
         token,
+        timeout=timeout,
         root_certificates=root_certificates,
     )
     from .sb3 import QuadmanipSB3VecEnv
