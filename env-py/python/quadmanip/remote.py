@@ -174,11 +174,14 @@ class RemoteBatch:
         if streaming:
             self._requests = queue.Queue()
             self._responses = self._stub.StreamStep(iter(self._requests.get, None), metadata=self._md)
-            threading.Thread(target=self._read_stream, name="quadmanip-stream", daemon=True).start()
+            reader = threading.Thread(
+                target=self._read_stream, args=(self._responses,), name="quadmanip-stream", daemon=True
+            )
+            reader.start()
 
-    def _read_stream(self) -> None:
+    def _read_stream(self, responses: Any) -> None:
         try:
-            for r in self._responses:
+            for r in responses:
                 self._inbox.put(r)
         except grpc.RpcError as e:
             self._inbox.put(e)
