@@ -464,3 +464,27 @@ proptest! {
         }
     }
 }
+
+/// The protocol's comments name the step columns' shapes and the episode-statistics columns as
+/// the core declares them (a stranger reads the .proto, not the Rust).
+#[test]
+fn the_proto_documents_the_columns_the_core_declares() {
+    let proto = include_str!("../quadmanip/v1/env.proto");
+    let w = quadmanip_core::env::EpisodeStats::WIDTH;
+    assert!(
+        proto.contains(&format!("float64 [N, {w}]")),
+        "episode_stats width {w}"
+    );
+    for f in quadmanip_core::env::EpisodeStats::FIELDS {
+        assert!(proto.contains(f), "episode_stats column `{f}` undocumented");
+    }
+    let n = quadmanip_core::env::N_REWARD_TERMS;
+    assert!(proto.contains(&format!("reward_terms = 8;      // float64 [N, {n}]")));
+    for t in quadmanip_core::env::Termination::ALL {
+        assert!(
+            proto.contains(t.name()),
+            "termination reason `{}`",
+            t.name()
+        );
+    }
+}
