@@ -35,22 +35,29 @@ use quadmanip_core::{Error, Model, PlantConfig};
 /// What `__reduce__` returns: the constructor and its arguments (state bytes, threads).
 type Reduced<'py> = (Bound<'py, PyAny>, (Bound<'py, PyBytes>, Option<usize>));
 
-/// Converts a core error into the matching `quadmanip.errors` exception.
+/// Converts a core error into the matching `quadmanip.errors` exception, with `.field` set
+/// to the field or argument it names (as a server's error details set it).
 fn py_err(e: Error) -> PyErr {
-    let name = match &e {
-        Error::InvalidConfig { .. } | Error::Parse(_) => "ConfigError",
-        Error::InvalidInput { .. } => "InvalidInputError",
-        Error::Unreachable(_) => "UnreachableError",
-        Error::Diverged(_) => "SimulationError",
-        Error::Io { .. } => "QuadmanipIOError",
+    let (name, field) = match &e {
+        Error::InvalidConfig { field, .. } => ("ConfigError", Some(field.clone())),
+        Error::Parse(_) => ("ConfigError", None),
+        Error::InvalidInput { name, .. } => ("InvalidInputError", Some(name.clone())),
+        Error::Unreachable(_) => ("UnreachableError", None),
+        Error::Diverged(_) => ("SimulationError", None),
+        Error::Io { .. } => ("QuadmanipIOError", None),
     };
     Python::attach(|py| {
-        let cls = py
+        let made = py
             .import("quadmanip.errors")
             .and_then(|m| m.getattr(name))
-            .and_then(|c| c.cast_into::<PyType>().map_err(PyErr::from));
-        match cls {
-            Ok(t) => PyErr::from_type(t, e.to_string()),
+            .and_then(|cls| cls.call1((e.to_string(),)));
+        match made {
+            Ok(err) => {
+                if let Some(f) = field {
+                    let _ = err.setattr("field", f);
+                }
+                PyErr::from_value(err)
+            }
             Err(_) => PyValueError::new_err(e.to_string()),
         }
     })

@@ -147,3 +147,20 @@ def test_one_step_is_one_call_into_rust():
     for _ in range(25):  # past the end of the 25-step episode: its stats come with the step
         _, _, term, trunc, info = single.step(single.reference_action())
     assert counting.calls == ["step"] * 25 and trunc and "episode_stats" in info
+
+
+def test_errors_name_their_field_as_data_in_process_too():
+    with pytest.raises(errors.ConfigError) as e:
+        gym.make("quadmanip/Reach-v1", reach={"pos_tolx": 1})
+    assert e.value.field == "reach.pos_tolx"
+    with pytest.raises(errors.ConfigError) as e:
+        gym.make("quadmanip/Reach-v1", reach={"pos_tol": "x"})
+    assert e.value.field == "reach.pos_tol"
+    env = gym.make("quadmanip/Reach-v1")
+    env.reset(seed=0)
+    with pytest.raises(errors.InvalidInputError) as e:
+        env.step(np.zeros(5, np.float32))
+    assert e.value.field == "actions"
+    with pytest.raises(errors.InvalidInputError) as e:
+        env.step(np.full(6, np.nan, np.float32))
+    assert e.value.field is not None and e.value.field.startswith("actions")

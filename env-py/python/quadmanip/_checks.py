@@ -18,9 +18,10 @@ MAX_RENDER = 4096
 
 
 def _fail(error: type[errors.QuadmanipError], name: str, reason: str) -> errors.QuadmanipError:
-    if issubclass(error, errors.ConfigError):
-        return error(f"invalid configuration: `{name}`: {reason}")
-    return error(f"invalid input `{name}`: {reason}")
+    what = f"invalid configuration: `{name}`" if issubclass(error, errors.ConfigError) else f"invalid input `{name}`"
+    err = error(f"{what}: {reason}")
+    err.field = name
+    return err
 
 
 def integer(name: str, value: Any, lo: int, hi: int, error: type[errors.QuadmanipError] = errors.ConfigError) -> int:
@@ -55,9 +56,9 @@ def actions(value: Any, shape: tuple[int, ...]) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float32)
     except (TypeError, ValueError) as e:
-        raise errors.InvalidInputError(f"invalid input `actions`: not numeric: {e}") from None
+        raise _fail(errors.InvalidInputError, "actions", f"not numeric: {e}") from None
     if a.shape != shape:
-        raise errors.InvalidInputError(f"invalid input `actions`: expected shape {shape}, got {a.shape}")
+        raise _fail(errors.InvalidInputError, "actions", f"expected shape {shape}, got {a.shape}")
     return np.ascontiguousarray(a)
 
 

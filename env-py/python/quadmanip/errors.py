@@ -18,8 +18,9 @@
 
 
 class QuadmanipError(Exception):
-    """Base class of quadmanip's errors. ``field`` names the offending field or argument where
-    the error came with it as data (errors from a server)."""
+    """Base class of quadmanip's errors. ``field`` names the offending field or argument
+    (``reach.pos_tol``, ``actions``, ``num_envs``), the same in process and from a server;
+    ``None`` where the error has none."""
 
     field: str | None = None
 
