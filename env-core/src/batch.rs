@@ -630,6 +630,21 @@ mod tests {
     }
 
     #[test]
+    fn every_task_fits_in_4_kib_per_env() {
+        for task in TaskKind::ALL {
+            for mode in ActionMode::ALL {
+                let b = Batch::new(EnvConfig::new(task, mode), 2, 0, AutoReset::NextStep, None)
+                    .unwrap();
+                assert!(
+                    b.bytes_per_env() < 4096,
+                    "{task} {mode}: {}",
+                    b.bytes_per_env()
+                );
+            }
+        }
+    }
+
+    #[test]
     fn buffers_fit_only_their_own_sizes() {
         let b = Buffers::new(3, 5, 2);
         assert!(b.fits(3, 5, 2));

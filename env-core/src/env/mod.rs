@@ -198,8 +198,8 @@ pub struct Env {
     data: EnvData,
 }
 
-/// Everything of an [`Env`] that a step or a reset changes: what [`Env::state`] saves and
-/// [`Env::set_state`] restores, bit for bit.
+/// Everything of an [`Env`] that a step or a reset changes: what
+/// [`Batch::state`](crate::batch::Batch::state) saves and restores, bit for bit.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub(crate) struct EnvData {
     /// This episode's plant (randomised, or the nominal one).

@@ -10,6 +10,8 @@ pub mod reach;
 pub mod track;
 pub mod trajectory;
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::control::ZetaTrajectory;
@@ -74,7 +76,7 @@ pub(crate) trait Task: Sized {
         Ok(())
     }
     /// Draws an episode: the initial state (at rest) and the task's state.
-    fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self);
+    fn reset(cfg: &EnvConfig, model: &Arc<Model>, rng: &mut Rng) -> (State, Self);
     /// The reference planner at reset, from the initial ζ.
     fn plan(&self, cfg: &EnvConfig, zeta0: [f64; 6]) -> ZetaTrajectory;
     /// For a goal that moves continuously: the reference `(ζ, ζ̇, ζ̈)` at time `t`, which
@@ -218,7 +220,7 @@ macro_rules! tasks {
             }
 
             /// Draws an episode of `cfg.task`.
-            pub(crate) fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+            pub(crate) fn reset(cfg: &EnvConfig, model: &Arc<Model>, rng: &mut Rng) -> (State, Self) {
                 match cfg.task {
                     $(TaskKind::$variant => {
                         let (x, t) = <$ty as Task>::reset(cfg, model, rng);

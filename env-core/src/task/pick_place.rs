@@ -4,6 +4,8 @@
 //! within `place_pos_tol` / `place_ori_tol`; opening anywhere else drops the object and ends
 //! the episode).
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use super::{GoalSampling, StepCtx, StepEvents, Task, draw, hover_start};
@@ -107,7 +109,7 @@ impl Task for PickPlace {
     fn reference_move_time(cfg: &EnvConfig) -> f64 {
         cfg.pick_place.reference_move_time
     }
-    fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+    fn reset(cfg: &EnvConfig, model: &Arc<Model>, rng: &mut Rng) -> (State, Self) {
         let (p, x0) = hover_start(cfg, rng);
         let pc = &cfg.pick_place;
         let (object, object_zeta) = pc.object.sample(model, p, rng);

@@ -2,6 +2,8 @@
 //! success when the position error stays below `pos_tol` (2 cm) and the orientation error
 //! below `ori_tol` (5°) for `hold_time` (0.5 s).
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use super::{GoalSampling, StepCtx, StepEvents, Task, hover_start};
@@ -68,7 +70,7 @@ impl Task for Reach {
     fn reference_move_time(cfg: &EnvConfig) -> f64 {
         cfg.reach.reference_move_time
     }
-    fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+    fn reset(cfg: &EnvConfig, model: &Arc<Model>, rng: &mut Rng) -> (State, Self) {
         let (p, x0) = hover_start(cfg, rng);
         let (goal, goal_zeta) = cfg.reach.goal.sample(model, p, rng);
         (

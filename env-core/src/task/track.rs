@@ -3,6 +3,8 @@
 //! The payload is handled by the schedule, not by the agent. Success: every segment's mean
 //! end-effector error over its last second below 1 cm and 3°.
 
+use std::sync::Arc;
+
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -62,7 +64,7 @@ impl Task for Track {
             .first()
             .map_or(5.0, |g| g.move_time)
     }
-    fn reset(cfg: &EnvConfig, _model: &Model, _rng: &mut Rng) -> (State, Self) {
+    fn reset(cfg: &EnvConfig, _model: &Arc<Model>, _rng: &mut Rng) -> (State, Self) {
         let s = &cfg.track.scenario;
         (
             State::at_rest(

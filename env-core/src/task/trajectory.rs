@@ -245,7 +245,7 @@ impl Task for Trajectory {
         Ok(())
     }
 
-    fn reset(cfg: &EnvConfig, model: &Model, rng: &mut Rng) -> (State, Self) {
+    fn reset(cfg: &EnvConfig, model: &Arc<Model>, rng: &mut Rng) -> (State, Self) {
         let c = &cfg.trajectory;
         let pi = std::f64::consts::PI;
         let offset: [f64; 3] =
@@ -264,7 +264,7 @@ impl Task for Trajectory {
         let u = Vector3::new(ch, sh, 0.0);
         let v = Vector3::new(-sh * ct, ch * ct, st);
         let task = Self {
-            model: Arc::new(model.clone()),
+            model: model.clone(),
             figure_eight,
             center: Vector3::from(c.center) + Vector3::from(offset),
             u,
@@ -352,10 +352,12 @@ mod tests {
     use crate::kinematics::{IkOptions, fk, ik};
     use crate::task::TaskKind;
 
-    fn episode(seed: u64) -> (EnvConfig, Model, State, Trajectory) {
+    fn episode(seed: u64) -> (EnvConfig, Arc<Model>, State, Trajectory) {
         let cfg = EnvConfig::new(TaskKind::Trajectory, ActionMode::Dob);
-        let model = Model::new(cfg.plant.clone()).unwrap();
+        let model = Arc::new(Model::new(cfg.plant.clone()).unwrap());
         let (x0, t) = Trajectory::reset(&cfg, &model, &mut Rng::new(seed, 0));
+        // The task shares the env's plant instead of copying it.
+        assert!(Arc::ptr_eq(&t.model, &model));
         (cfg, model, x0, t)
     }
 
