@@ -275,3 +275,15 @@ def test_a_server_that_stops_answering_raises_after_the_timeout(make_server, str
     finally:
         os.kill(srv.proc.pid, signal.SIGCONT)
     venv.close()
+
+
+def test_a_dropped_streaming_batch_is_collected_and_frees_its_session(server):
+    import gc
+    import weakref
+
+    b = remote.RemoteBatch(server.address, "Reach-v1", num_envs=1, streaming=True, timeout=5.0)
+    b.step(b.reference_actions())
+    ref = weakref.ref(b)
+    del b
+    gc.collect()
+    assert ref() is None, "the stream reader must not keep the batch alive"

@@ -96,6 +96,16 @@ def _raise(e: grpc.RpcError) -> None:
     raise errors.RemoteError(msg, code.name) from None
 
 
+def _pump(responses: Any, inbox: queue.Queue) -> None:
+    """Hands a stream's responses (then an error or ``None`` at its end) to ``inbox``."""
+    try:
+        for r in responses:
+            inbox.put(r)
+    except grpc.RpcError as e:
+        inbox.put(e)
+    inbox.put(None)
+
+
 class RemoteBatch:
     """A server-side batch with the interface of the native ``VecEnv``."""
 
@@ -174,18 +184,12 @@ class RemoteBatch:
         if streaming:
             self._requests = queue.Queue()
             self._responses = self._stub.StreamStep(iter(self._requests.get, None), metadata=self._md)
+            # The reader holds the stream and the inbox, not `self`, so that a batch dropped
+            # without close() is still collected (its __del__ ends the stream).
             reader = threading.Thread(
-                target=self._read_stream, args=(self._responses,), name="quadmanip-stream", daemon=True
+                target=_pump, args=(self._responses, self._inbox), name="quadmanip-stream", daemon=True
             )
             reader.start()
-
-    def _read_stream(self, responses: Any) -> None:
-        try:
-            for r in responses:
-                self._inbox.put(r)
-        except grpc.RpcError as e:
-            self._inbox.put(e)
-        self._inbox.put(None)
 
     def _call(self, fn, req):
         if getattr(self, "_closed", False):
