@@ -46,7 +46,24 @@ def _spaces(native: _NativeVecEnv) -> tuple[gym.spaces.Box, gym.spaces.Box, dict
     return obs, act, spec
 
 
-class QuadmanipEnv(Snapshots, gym.Env):
+class _Described:
+    """The horizon and the resolved configuration of a class whose ``_native`` is a batch."""
+
+    _native: Any
+    _spec: dict
+
+    @property
+    def max_steps(self) -> int:
+        """Agent steps per episode before truncation (``episode_seconds × control_hz``)."""
+        return int(self._spec["max_steps"])
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration: every field of the core's ``EnvConfig``."""
+        return json.loads(self._native.config_json())
+
+
+class QuadmanipEnv(_Described, Snapshots, gym.Env):
     """One QMS environment (a batch of one in Rust)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -75,16 +92,6 @@ class QuadmanipEnv(Snapshots, gym.Env):
         self._needs_reset = True
         self._gym_spec: EnvSpec | None = None
         self._out = self._native.outputs()
-
-    @property
-    def max_steps(self) -> int:
-        """Agent steps per episode before truncation (``episode_seconds × control_hz``)."""
-        return int(self._spec["max_steps"])
-
-    @property
-    def config(self) -> dict[str, Any]:
-        """The resolved configuration: every field of the core's ``EnvConfig``."""
-        return json.loads(self._native.config_json())
 
     @property
     def spec(self) -> EnvSpec | None:
@@ -129,7 +136,7 @@ class QuadmanipEnv(Snapshots, gym.Env):
         pass
 
 
-class QuadmanipVectorEnv(Snapshots, gym.vector.VectorEnv):
+class QuadmanipVectorEnv(_Described, Snapshots, gym.vector.VectorEnv):
     """The native Rust batch as a Gymnasium vector env (``metadata["autoreset_mode"]``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -213,16 +220,6 @@ class QuadmanipVectorEnv(Snapshots, gym.vector.VectorEnv):
         self._seeded = True
         out = self._out = self._native.reset(seed=seed, mask=mask)
         return out["obs"], _outputs.vector_infos(out, self.reward_terms, self._same_step, reset=True)
-
-    @property
-    def max_steps(self) -> int:
-        """Agent steps per episode before truncation."""
-        return int(self._spec["max_steps"])
-
-    @property
-    def config(self) -> dict[str, Any]:
-        """The resolved configuration: every field of the core's ``EnvConfig``."""
-        return json.loads(self._native.config_json())
 
     def step(self, actions):
         if not self._seeded:
