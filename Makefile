@@ -70,10 +70,12 @@ cargo-test:
 	$(CARGO) test --workspace --locked
 
 # The virtualenv with every Python dependency (PyPI only), reinstalled when the list changes.
+# No pip cache: torch's CUDA wheels alone are ~3 GB, and a second copy of them in ~/.cache
+# once filled a CI machine's disk (`No space left on device`).
 $(STAMP): requirements-dev.txt
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install --quiet --upgrade pip
-	$(VPY) -m pip install --quiet -r requirements-dev.txt
+	$(VPY) -m pip install --quiet --no-cache-dir --upgrade pip
+	$(VPY) -m pip install --quiet --no-cache-dir -r requirements-dev.txt
 	touch $(STAMP)
 
 # Build the quadmanip package with maturin into .venv.
