@@ -38,6 +38,8 @@ pub mod pb {
         tonic::include_file_descriptor_set!("quadmanip_v1_descriptor");
 }
 
+pub mod dm_env_rpc;
+
 use pb::env_service_server::{EnvService, EnvServiceServer};
 use pb::{
     CreateSessionRequest, Empty, RenderRequest, ResetRequest, ResetResponse, SessionRef, Space,
@@ -148,7 +150,7 @@ pub struct EnvServer {
     salt: u64,
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     // A panic while holding the lock cannot leave a session half-stepped in a way that
     // matters more than failing the call; keep serving.
     m.lock().unwrap_or_else(|p| p.into_inner())
@@ -299,7 +301,7 @@ mod output_tests {
     }
 }
 
-async fn blocking<T: Send + 'static>(
+pub(crate) async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> Result<T, Status> + Send + 'static,
 ) -> Result<T, Status> {
     match tokio::task::spawn_blocking(f).await {
@@ -628,7 +630,9 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let server = EnvServer::new(limits.clone());
+    let dm_env = dm_env_rpc::DmEnvServer::new(limits.clone());
     let reaper = server.clone();
+    let dm_reaper = dm_env.clone();
     let reap_every =
         (limits.idle_timeout / 4).clamp(Duration::from_millis(50), Duration::from_secs(5));
     tokio::spawn(async move {
@@ -639,15 +643,23 @@ pub async fn serve(
             if n > 0 {
                 tracing::info!(closed = n, "idle sessions closed");
             }
+            let n = dm_reaper.reap_idle();
+            if n > 0 {
+                tracing::info!(destroyed = n, "idle dm_env_rpc worlds destroyed");
+            }
         }
     });
     let (reporter, health) = tonic_health::server::health_reporter();
     reporter.set_serving::<EnvServiceServer<EnvServer>>().await;
+    reporter
+        .set_serving::<dm_env_rpc::pb::environment_server::EnvironmentServer<dm_env_rpc::DmEnvServer>>()
+        .await;
     // Reflection in both versions (grpcurl speaks v1, Python's grpcio-reflection v1alpha),
     // each listing every service served here: the env, health and both reflections.
     let described = || {
         tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(dm_env_rpc::pb::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
     };
     let reflection = described()
@@ -661,6 +673,10 @@ pub async fn serve(
         EnvServiceServer::new(server)
             .max_decoding_message_size(max)
             .max_encoding_message_size(max),
+        token_interceptor(token.clone().map(Arc::new)),
+    );
+    let dm_env = tonic::service::interceptor::InterceptedService::new(
+        dm_env.into_service(),
         token_interceptor(token.map(Arc::new)),
     );
     // No Nagle: small step responses would otherwise wait for delayed ACKs (~40 ms).
@@ -681,6 +697,7 @@ pub async fn serve(
         .add_service(reflection)
         .add_service(reflection_v1alpha)
         .add_service(env)
+        .add_service(dm_env)
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await?;
     Ok(())
