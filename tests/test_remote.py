@@ -287,3 +287,43 @@ def test_a_dropped_streaming_batch_is_collected_and_frees_its_session(server):
     del b
     gc.collect()
     assert ref() is None, "the stream reader must not keep the batch alive"
+
+
+def _async_rollouts(envs, steps: int) -> list[list[bytes]]:
+    """Each env's observations over `steps` steps, its action a function of the env and its
+    own step count (so the order envs come back in does not matter)."""
+    n, ad = envs.num_envs, envs.single_action_space.shape[0]
+    seen: list[list[bytes]] = [[] for _ in range(n)]
+    envs.async_reset(seed=4)
+    while min(len(s) for s in seen) <= steps:
+        obs, _, _, _, info = envs.recv()
+        go = []
+        for row, i in enumerate(info["env_id"]):
+            seen[i].append(obs[row].tobytes())
+            if len(seen[i]) <= steps:
+                go.append(i)
+        if go:
+            acts = [np.random.default_rng([i, len(seen[i])]).uniform(-1, 1, ad) for i in go]
+            envs.send(np.asarray(acts, np.float32), go)
+    return seen
+
+
+def test_remote_async_equals_in_process_async(server):
+    kw = dict(num_envs=6, batch_size=2, action_mode="motor", episode_seconds=0.3)
+    remote_envs = remote.make_async(server.address, "quadmanip/Reach-v1", threads=2, **kw)
+    local = quadmanip.make_async("quadmanip/Reach-v1", threads=2, **kw)
+    assert remote_envs.max_steps == local.max_steps == 15
+    assert _async_rollouts(remote_envs, 40) == _async_rollouts(local, 40)
+    # Misuse is refused before it is sent, and the stream goes on.
+    remote_envs.send(np.zeros((1, 6), np.float32), [0])
+    with pytest.raises(errors.InvalidInputError, match="in flight"):
+        remote_envs.send(np.zeros((1, 6), np.float32), [0])
+    with pytest.raises(errors.InvalidInputError, match="async_reset"):
+        remote_envs.async_reset()
+    with pytest.raises(errors.InvalidInputError, match="would wait forever"):
+        remote_envs.recv()
+    remote_envs.send(np.zeros((1, 6), np.float32), [1])
+    assert sorted(remote_envs.recv()[4]["env_id"]) == [0, 1]
+    with pytest.raises(errors.ConfigError, match="reach.pos_tolx"):
+        remote.make_async(server.address, "Reach-v1", num_envs=2, reach={"pos_tolx": 1})
+    remote_envs.close()

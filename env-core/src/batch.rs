@@ -136,6 +136,18 @@ impl Buffers {
         }
     }
 
+    /// Env `i`'s rows, as the buffers of a batch of one.
+    fn row(&self, i: usize, od: usize, ad: usize) -> Self {
+        Self {
+            obs: self.obs[i * od..(i + 1) * od].to_vec(),
+            final_obs: self.final_obs[i * od..(i + 1) * od].to_vec(),
+            rewards: vec![self.rewards[i]],
+            terminated: vec![self.terminated[i]],
+            truncated: vec![self.truncated[i]],
+            reference: self.reference[i * ad..(i + 1) * ad].to_vec(),
+        }
+    }
+
     /// Whether the buffers are sized for `n` envs of these dimensions.
     fn fits(&self, n: usize, od: usize, ad: usize) -> bool {
         self.obs.len() == n * od
@@ -214,6 +226,34 @@ impl Batch {
         };
         b.refresh_outputs();
         Ok(b)
+    }
+
+    /// The batch as batches of one env each, in order. Every env keeps its index, so its seeds,
+    /// streams and outputs are what they would have been in this batch: stepping singles
+    /// `i` with the actions of row `i` gives row `i` of this batch's outputs, bit for bit. What
+    /// [`crate::asynchronous::AsyncBatch`] steps independently.
+    pub fn into_singles(self) -> Vec<Batch> {
+        let (od, ad) = (self.shared.spec.obs_dim, self.shared.spec.act_dim);
+        let Batch {
+            shared,
+            envs,
+            slots,
+            buf,
+            autoreset,
+            ..
+        } = self;
+        envs.into_iter()
+            .zip(slots)
+            .enumerate()
+            .map(|(i, (env, slot))| Batch {
+                shared: shared.clone(),
+                envs: vec![env],
+                slots: vec![slot],
+                buf: buf.row(i, od, ad),
+                autoreset,
+                pool: None,
+            })
+            .collect()
     }
 
     /// The whole batch as bytes: configuration, every env's state (plant, simulator,
@@ -460,17 +500,7 @@ impl Batch {
                 ),
             ));
         }
-        if let Some(k) = actions.iter().position(|v| !v.is_finite()) {
-            return Err(Error::input(
-                "actions",
-                format!(
-                    "non-finite value {} at env {}, component {}",
-                    actions[k],
-                    k / ad,
-                    k % ad
-                ),
-            ));
-        }
+        check_finite(actions, ad, |row| row)?;
         if self.autoreset == AutoReset::Disabled
             && let Some(i) = self.slots.iter().position(|s| s.needs_reset)
         {
@@ -565,6 +595,27 @@ pub fn force_sequential(on: bool) {
 
 /// Whether work runs unsplit on the caller's thread: forced (after a fork), a one-thread
 /// pool, or a single env (nothing to parallelise; a hand-off costs more than the step).
+/// Non-finite actions (rows of `ad`) are an error naming the env of the row (`env_of(row)`)
+/// and the component.
+pub(crate) fn check_finite(
+    actions: &[f32],
+    ad: usize,
+    env_of: impl Fn(usize) -> usize,
+) -> Result<()> {
+    match actions.iter().position(|v| !v.is_finite()) {
+        Some(k) => Err(Error::input(
+            "actions",
+            format!(
+                "non-finite value {} at env {}, component {}",
+                actions[k],
+                env_of(k / ad),
+                k % ad
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 fn sequential(pool: &Option<Arc<rayon::ThreadPool>>, n: usize) -> bool {
     FORCE_SEQUENTIAL.load(std::sync::atomic::Ordering::Relaxed)
         || n <= 1

@@ -16,6 +16,7 @@
 //!
 //! The crate has no Python, network or async dependency.
 
+pub mod asynchronous;
 pub mod batch;
 pub mod bench;
 pub mod control;

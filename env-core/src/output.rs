@@ -46,6 +46,49 @@ pub enum Values<'a> {
     I8(Cow<'a, [i8]>),
 }
 
+impl Values<'_> {
+    /// Owned values, to outlive the batch they were read from.
+    pub fn into_owned(self) -> Values<'static> {
+        match self {
+            Values::F32(v) => Values::F32(Cow::Owned(v.into_owned())),
+            Values::F64(v) => Values::F64(Cow::Owned(v.into_owned())),
+            Values::Bool(v) => Values::Bool(Cow::Owned(v.into_owned())),
+            Values::I8(v) => Values::I8(Cow::Owned(v.into_owned())),
+        }
+    }
+
+    /// Appends `more` (of the same element type: one column of another batch).
+    fn extend(&mut self, more: Values<'_>) {
+        match (self, more) {
+            (Values::F32(a), Values::F32(b)) => a.to_mut().extend_from_slice(&b),
+            (Values::F64(a), Values::F64(b)) => a.to_mut().extend_from_slice(&b),
+            (Values::Bool(a), Values::Bool(b)) => a.to_mut().extend_from_slice(&b),
+            (Values::I8(a), Values::I8(b)) => a.to_mut().extend_from_slice(&b),
+            // One column has one element type in every batch.
+            _ => unreachable!("a step column changed its element type"),
+        }
+    }
+}
+
+/// Every column of [`STEP_COLUMNS`] over several batches of one configuration, their rows
+/// stacked in the order of `parts` (what an asynchronous `recv` returns). Empty `parts` give
+/// no columns.
+pub fn gather(parts: &[&Batch]) -> Vec<(&'static StepColumn, Values<'static>)> {
+    let Some((first, rest)) = parts.split_first() else {
+        return Vec::new();
+    };
+    STEP_COLUMNS
+        .iter()
+        .map(|c| {
+            let mut v = c.values(first).into_owned();
+            for b in rest {
+                v.extend(c.values(b));
+            }
+            (c, v)
+        })
+        .collect()
+}
+
 /// One per-step output column.
 pub struct StepColumn {
     /// Name (the Python dict key, the protocol field).

@@ -4,6 +4,8 @@
 //! - `VecEnv`: a [`Batch`] of environments. Stepping copies the actions out of NumPy, then
 //!   releases the GIL (`py.detach`) while the Rust-owned buffers are stepped on rayon, and
 //!   copies the results into new arrays.
+//! - `AsyncVecEnv`: an [`AsyncBatch`] (EnvPool's `send`/`recv`), stepped on Rust worker
+//!   threads while Python holds no lock.
 //! - `Model`: FK/IK, mass matrix and bias forces (paper and free-flyer coordinates), forward
 //!   dynamics, RK4 rollouts and the URDF, for analysis and validation.
 //!
@@ -23,6 +25,7 @@ use numpy::{
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyType};
+use quadmanip_core::asynchronous::AsyncBatch;
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::dynamics::{self, GenVec, Inputs, State, Wrench};
 use quadmanip_core::env::{ActionMode, EnvConfig, EpisodeStats, Termination};
@@ -70,6 +73,15 @@ fn input_err(name: &str, reason: impl Into<String>) -> PyErr {
     })
 }
 
+/// The configuration of `task` in `action_mode` with the overrides of `config_json`.
+fn config_of(task: &str, action_mode: &str, config_json: &str) -> PyResult<EnvConfig> {
+    let task: TaskKind = task.parse().map_err(py_err)?;
+    let mode: ActionMode = action_mode.parse().map_err(py_err)?;
+    let ov: serde_json::Value = serde_json::from_str(config_json)
+        .map_err(|e| py_err(Error::Parse(format!("config is not valid JSON: {e}"))))?;
+    EnvConfig::with_overrides(task, mode, &ov).map_err(py_err)
+}
+
 /// Runs `f`, turning a panic (a bug) into `QuadmanipError`.
 fn guarded<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     match catch_unwind(AssertUnwindSafe(f)) {
@@ -109,9 +121,14 @@ fn mat2<'py, T: numpy::Element>(
         .map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-/// Every column of [`STEP_COLUMNS`] of `batch` as a dict of numpy arrays.
-fn outputs<'py>(py: Python<'py>, batch: &Batch) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
+/// Sets `d[name]` to `v` as a numpy array of `shape` (`[n]` or `[n, w]`).
+fn put_column(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    name: &str,
+    shape: &[usize],
+    v: Values<'_>,
+) -> PyResult<()> {
     fn array<'py, T: numpy::Element + Clone>(
         py: Python<'py>,
         v: std::borrow::Cow<'_, [T]>,
@@ -127,15 +144,26 @@ fn outputs<'py>(py: Python<'py>, batch: &Batch) -> PyResult<Bound<'py, PyDict>> 
             _ => return Err(PyValueError::new_err("a step column is 1-D or 2-D")),
         })
     }
+    let a = match v {
+        Values::F32(v) => array(py, v, shape)?,
+        Values::F64(v) => array(py, v, shape)?,
+        Values::Bool(v) => array(py, v, shape)?,
+        Values::I8(v) => array(py, v, shape)?,
+    };
+    d.set_item(name, a)
+}
+
+/// Every column of [`STEP_COLUMNS`] of `batch` as a dict of numpy arrays.
+fn outputs<'py>(py: Python<'py>, batch: &Batch) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
     for c in &STEP_COLUMNS {
-        let shape = c.shape(batch.len(), batch.spec());
-        let a = match c.values(batch) {
-            Values::F32(v) => array(py, v, &shape)?,
-            Values::F64(v) => array(py, v, &shape)?,
-            Values::Bool(v) => array(py, v, &shape)?,
-            Values::I8(v) => array(py, v, &shape)?,
-        };
-        d.set_item(c.name, a)?;
+        put_column(
+            py,
+            &d,
+            c.name,
+            &c.shape(batch.len(), batch.spec()),
+            c.values(batch),
+        )?;
     }
     Ok(d)
 }
@@ -160,12 +188,8 @@ impl PyVecEnv {
         threads: Option<usize>,
     ) -> PyResult<Self> {
         guarded(|| {
-            let task: TaskKind = task.parse().map_err(py_err)?;
-            let mode: ActionMode = action_mode.parse().map_err(py_err)?;
             let ar: AutoReset = autoreset.parse().map_err(py_err)?;
-            let ov: serde_json::Value = serde_json::from_str(config_json)
-                .map_err(|e| py_err(Error::Parse(format!("config is not valid JSON: {e}"))))?;
-            let cfg = EnvConfig::with_overrides(task, mode, &ov).map_err(py_err)?;
+            let cfg = config_of(task, action_mode, config_json)?;
             let pool = threads
                 .map(Batch::thread_pool)
                 .transpose()
@@ -437,6 +461,119 @@ fn check_payload(p: f64) -> PyResult<f64> {
 }
 
 /// The plant: kinematics and dynamics for analysis and validation.
+/// EnvPool-style asynchronous envs ([`AsyncBatch`]): `send` actions for some envs, `recv`
+/// the `batch_size` that finished first. Both release the GIL; `recv` blocks in Rust.
+#[pyclass(module = "quadmanip._native", name = "AsyncVecEnv", frozen)]
+struct PyAsyncVecEnv {
+    inner: AsyncBatch,
+}
+
+#[pymethods]
+impl PyAsyncVecEnv {
+    #[new]
+    #[pyo3(signature = (task, action_mode = "dob", num_envs = 1, batch_size = None, seed = 0, config_json = "{}", threads = None))]
+    fn new(
+        task: &str,
+        action_mode: &str,
+        num_envs: usize,
+        batch_size: Option<usize>,
+        seed: u64,
+        config_json: &str,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
+        guarded(|| {
+            let cfg = config_of(task, action_mode, config_json)?;
+            let threads = threads.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
+            });
+            let inner =
+                AsyncBatch::new(cfg, num_envs, batch_size.unwrap_or(num_envs), seed, threads)
+                    .map_err(py_err)?;
+            Ok(Self { inner })
+        })
+    }
+    /// Number of envs.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.len()
+    }
+    /// Envs per `recv`.
+    #[getter]
+    fn batch_size(&self) -> usize {
+        self.inner.batch_size()
+    }
+    /// Worker threads.
+    #[getter]
+    fn threads(&self) -> usize {
+        self.inner.threads()
+    }
+    /// The spaces as JSON.
+    fn spec_json(&self) -> PyResult<String> {
+        serde_json::to_string(self.inner.spec()).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+    /// The full configuration as JSON.
+    fn config_json(&self) -> PyResult<String> {
+        serde_json::to_string(self.inner.config()).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+    /// Resets every env; their outputs arrive through `recv`.
+    #[pyo3(signature = (seed = None))]
+    fn async_reset(&self, py: Python<'_>, seed: Option<u64>) -> PyResult<()> {
+        guarded(|| {
+            let inner = &self.inner;
+            py.detach(|| inner.async_reset(seed)).map_err(py_err)
+        })
+    }
+    /// Queues a step for each of `env_id` (int64, shape (k,)) with its row of `actions`
+    /// (float32, shape (k, act_dim)).
+    fn send(
+        &self,
+        py: Python<'_>,
+        actions: PyReadonlyArray2<'_, f32>,
+        env_id: PyReadonlyArray1<'_, i64>,
+    ) -> PyResult<()> {
+        guarded(|| {
+            let ad = self.inner.spec().act_dim;
+            let k = env_id.len();
+            if actions.shape() != [k, ad] {
+                return Err(input_err(
+                    "actions",
+                    format!(
+                        "expected shape ({k}, {ad}) for {k} env ids, got {:?}",
+                        actions.shape()
+                    ),
+                ));
+            }
+            let ids = env_id
+                .as_array()
+                .iter()
+                .map(|&i| {
+                    usize::try_from(i)
+                        .map_err(|_| input_err("env_id", format!("{i} is not an env")))
+                })
+                .collect::<PyResult<Vec<usize>>>()?;
+            let a: Vec<f32> = actions.as_array().iter().copied().collect();
+            let inner = &self.inner;
+            py.detach(|| inner.send(&ids, &a)).map_err(py_err)
+        })
+    }
+    /// Waits for the `batch_size` envs that finish first: every per-step output of theirs
+    /// (`step_columns()`, rows in the order they finished) and `env_id`.
+    fn recv<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        guarded(|| {
+            let inner = &self.inner;
+            let r = py.detach(|| inner.recv()).map_err(py_err)?;
+            let d = PyDict::new(py);
+            let bs = r.env_ids.len();
+            for (c, v) in r.columns {
+                put_column(py, &d, c.name, &c.shape(bs, self.inner.spec()), v)?;
+            }
+            let ids: Vec<i64> = r.env_ids.iter().map(|&i| i as i64).collect();
+            d.set_item("env_id", vec1(py, ids))?;
+            Ok(d)
+        })
+    }
+}
+
 #[pyclass(module = "quadmanip._native", name = "Model", frozen)]
 struct PyModel {
     model: Arc<Model>,
@@ -819,6 +956,7 @@ fn percentile(values: PyReadonlyArray1<'_, f64>, q: f64) -> PyResult<f64> {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     register_fork_hook();
     m.add_class::<PyVecEnv>()?;
+    m.add_class::<PyAsyncVecEnv>()?;
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;
     m.add_function(wrap_pyfunction!(action_modes, m)?)?;

@@ -14,13 +14,13 @@
 use std::collections::HashMap;
 use std::future::Future;
 use std::pin::Pin;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use quadmanip_core::Error;
 use quadmanip_core::batch::{AutoReset, Batch};
-use quadmanip_core::env::{ActionMode, EnvConfig};
+use quadmanip_core::env::{ActionMode, EnvConfig, EnvSpec};
 use quadmanip_core::output::{STEP_COLUMNS, StepColumn, Values};
 use quadmanip_core::task::TaskKind;
 use subtle::ConstantTimeEq;
@@ -38,6 +38,7 @@ pub mod pb {
         tonic::include_file_descriptor_set!("quadmanip_v1_descriptor");
 }
 
+mod asynchronous;
 pub mod dm_env_rpc;
 
 use pb::env_service_server::{EnvService, EnvServiceServer};
@@ -148,6 +149,8 @@ pub struct EnvServer {
     limits: Limits,
     counter: Arc<AtomicU64>,
     salt: u64,
+    /// Open `AsyncStep` streams (each holds a batch; counted with the sessions).
+    streams: Arc<AtomicUsize>,
 }
 
 pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -203,13 +206,17 @@ pub fn decode_f32(t: Option<&Tensor>, field: &str, shape: &[usize]) -> Result<Ve
 }
 
 fn spec_of(id: &str, b: &Batch) -> Spec {
-    let s = b.spec();
+    spec_message(id, b.spec(), b.config(), b.len(), b.autoreset())
+}
+
+/// The `Spec` message of `n` envs of `s` and `config`.
+fn spec_message(id: &str, s: &EnvSpec, config: &EnvConfig, n: usize, autoreset: AutoReset) -> Spec {
     Spec {
         session_id: id.into(),
         task: s.task.id().into(),
         action_mode: s.action_mode.name().into(),
-        num_envs: b.len() as u32,
-        autoreset: b.autoreset().name().into(),
+        num_envs: n as u32,
+        autoreset: autoreset.name().into(),
         observation: Some(Space {
             dtype: "float32".into(),
             shape: vec![s.obs_dim as u64],
@@ -227,19 +234,14 @@ fn spec_of(id: &str, b: &Batch) -> Spec {
         reward_terms: s.reward_terms.clone(),
         control_dt: s.control_dt,
         max_steps: s.max_steps,
-        config_json: serde_json::to_string(b.config()).unwrap_or_default(),
+        config_json: serde_json::to_string(config).unwrap_or_default(),
     }
 }
 
-/// A column of `b` as a tensor (little-endian bytes, the column's dtype and shape).
-fn tensor_of(c: &StepColumn, b: &Batch) -> Tensor {
-    let shape: Vec<u64> = c
-        .shape(b.len(), b.spec())
-        .iter()
-        .map(|s| *s as u64)
-        .collect();
+/// Column values as a tensor of `shape` (little-endian bytes, the column's dtype).
+fn tensor_of(c: &StepColumn, shape: &[usize], values: Values<'_>) -> Tensor {
     // The wire is little-endian, as the machines this serves on.
-    let data: Vec<u8> = match c.values(b) {
+    let data: Vec<u8> = match values {
         Values::F32(v) => bytemuck::cast_slice(&v).to_vec(),
         Values::F64(v) => bytemuck::cast_slice(&v).to_vec(),
         Values::Bool(v) => v.iter().map(|x| u8::from(*x)).collect(),
@@ -247,21 +249,34 @@ fn tensor_of(c: &StepColumn, b: &Batch) -> Tensor {
     };
     Tensor {
         dtype: c.dtype.name().into(),
-        shape,
+        shape: shape.iter().map(|s| *s as u64).collect(),
         data,
     }
+}
+
+/// Every column of `columns` (rows of `n` envs of `spec`), each in the field of its name.
+pub fn response_of<'a>(
+    n: usize,
+    spec: &EnvSpec,
+    columns: impl IntoIterator<Item = (&'a StepColumn, Values<'a>)>,
+) -> StepResponse {
+    let mut r = StepResponse::default();
+    for (c, v) in columns {
+        if let Some(f) = response_field(&mut r, c.name) {
+            *f = Some(tensor_of(c, &c.shape(n, spec), v));
+        }
+    }
+    r
 }
 
 /// Everything of the last step of `b`, as a response: every column of [`STEP_COLUMNS`] in
 /// the field of its name.
 pub fn step_response(b: &Batch) -> StepResponse {
-    let mut r = StepResponse::default();
-    for c in &STEP_COLUMNS {
-        if let Some(f) = response_field(&mut r, c.name) {
-            *f = Some(tensor_of(c, b));
-        }
-    }
-    r
+    response_of(
+        b.len(),
+        b.spec(),
+        STEP_COLUMNS.iter().map(|c| (c, c.values(b))),
+    )
 }
 
 /// The response field that carries the column `name`.
@@ -330,6 +345,7 @@ impl EnvServer {
             limits,
             counter: Arc::new(AtomicU64::new(0)),
             salt,
+            streams: Arc::new(AtomicUsize::new(0)),
         }
     }
 
@@ -361,24 +377,8 @@ impl EnvServer {
         before - map.len()
     }
 
-    /// The tonic service with the message-size limits applied.
-    pub fn into_service(self) -> EnvServiceServer<Self> {
-        let max = self.limits.max_message_bytes;
-        EnvServiceServer::new(self)
-            .max_decoding_message_size(max)
-            .max_encoding_message_size(max)
-    }
-}
-
-type StepStream = Pin<Box<dyn Stream<Item = Result<StepResponse, Status>> + Send + 'static>>;
-
-#[tonic::async_trait]
-impl EnvService for EnvServer {
-    async fn create_session(
-        &self,
-        req: Request<CreateSessionRequest>,
-    ) -> Result<Response<Spec>, Status> {
-        let r = req.into_inner();
+    /// What `r` asks for, checked (names, the per-session env limit, the overrides' JSON).
+    fn requested(&self, r: &CreateSessionRequest) -> Result<Requested, Status> {
         let task: TaskKind = r.task.parse().map_err(status_of)?;
         let mode: ActionMode = if r.action_mode.is_empty() {
             Ok(ActionMode::Dob)
@@ -386,7 +386,7 @@ impl EnvService for EnvServer {
             r.action_mode.parse()
         }
         .map_err(status_of)?;
-        let ar: AutoReset = if r.autoreset.is_empty() {
+        let autoreset: AutoReset = if r.autoreset.is_empty() {
             Ok(AutoReset::NextStep)
         } else {
             r.autoreset.parse()
@@ -406,7 +406,7 @@ impl EnvService for EnvServer {
                 self.limits.max_envs_per_session
             )));
         }
-        let ov: serde_json::Value = if r.config_json.trim().is_empty() {
+        let overrides: serde_json::Value = if r.config_json.trim().is_empty() {
             serde_json::json!({})
         } else {
             serde_json::from_str(&r.config_json).map_err(|e| {
@@ -417,12 +417,61 @@ impl EnvService for EnvServer {
                 )
             })?
         };
-        if lock(&self.sessions).len() >= self.limits.max_sessions {
+        Ok(Requested {
+            task,
+            mode,
+            autoreset,
+            num_envs: n,
+            overrides,
+        })
+    }
+
+    /// `RESOURCE_EXHAUSTED` when the sessions (and async streams) are at the limit.
+    fn check_room(&self) -> Result<(), Status> {
+        let max = self.limits.max_sessions;
+        if self.session_count() + self.streams.load(Ordering::Relaxed) >= max {
             return Err(Status::resource_exhausted(format!(
-                "sessions: the limit of {} is reached",
-                self.limits.max_sessions
+                "sessions: the limit of {max} is reached"
             )));
         }
+        Ok(())
+    }
+
+    /// The tonic service with the message-size limits applied.
+    pub fn into_service(self) -> EnvServiceServer<Self> {
+        let max = self.limits.max_message_bytes;
+        EnvServiceServer::new(self)
+            .max_decoding_message_size(max)
+            .max_encoding_message_size(max)
+    }
+}
+
+/// A checked `CreateSessionRequest`.
+struct Requested {
+    task: TaskKind,
+    mode: ActionMode,
+    autoreset: AutoReset,
+    num_envs: usize,
+    overrides: serde_json::Value,
+}
+
+type StepStream = Pin<Box<dyn Stream<Item = Result<StepResponse, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl EnvService for EnvServer {
+    async fn create_session(
+        &self,
+        req: Request<CreateSessionRequest>,
+    ) -> Result<Response<Spec>, Status> {
+        let r = req.into_inner();
+        let Requested {
+            task,
+            mode,
+            autoreset: ar,
+            num_envs: n,
+            overrides: ov,
+        } = self.requested(&r)?;
+        self.check_room()?;
         let seed = r.seed;
         let batch = blocking(move || {
             let cfg = EnvConfig::with_overrides(task, mode, &ov).map_err(status_of)?;
@@ -435,14 +484,8 @@ impl EnvService for EnvServer {
             (self.salt ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15)) as u32
         );
         let spec = spec_of(&id, &batch);
-        let mut map = lock(&self.sessions);
-        if map.len() >= self.limits.max_sessions {
-            return Err(Status::resource_exhausted(format!(
-                "sessions: the limit of {} is reached",
-                self.limits.max_sessions
-            )));
-        }
-        map.insert(
+        self.check_room()?;
+        lock(&self.sessions).insert(
             id.clone(),
             Arc::new(Mutex::new(Session {
                 batch,
@@ -531,6 +574,18 @@ impl EnvService for EnvServer {
         });
         let out = tokio_stream::wrappers::ReceiverStream::new(rx);
         Ok(Response::new(Box::pin(out) as StepStream))
+    }
+
+    type AsyncStepStream = asynchronous::AsyncStream;
+
+    async fn async_step(
+        &self,
+        req: Request<Streaming<pb::AsyncRequest>>,
+    ) -> Result<Response<asynchronous::AsyncStream>, Status> {
+        Ok(Response::new(asynchronous::serve_stream(
+            self.clone(),
+            req.into_inner(),
+        )))
     }
 
     async fn reference_action(&self, req: Request<SessionRef>) -> Result<Response<Tensor>, Status> {

@@ -8,7 +8,8 @@
     env = gym.make("quadmanip/Reach-v1", action_mode="dob", render_mode="rgb_array")
     venv = gym.make_vec("quadmanip/Reach-v1", num_envs=64, vectorization_mode="vector_entry_point")
 
-SB3: :func:`quadmanip.sb3.make_vec_env`. Reference policy: :class:`DOBPolicy`. Kinematics and
+EnvPool-style asynchronous stepping (``send``/``recv``): :func:`make_async`. SB3:
+:func:`quadmanip.sb3.make_vec_env`. Reference policy: :class:`DOBPolicy`. Kinematics and
 dynamics for analysis: :class:`Model`.
 """
 
@@ -19,6 +20,7 @@ from typing import NamedTuple
 from . import errors  # noqa: F401  (first: the native module raises these classes)
 from ._native import __version__, action_modes, default_config_json, task_ids
 from ._native import observation_layout as _native_layout
+from .asynchronous import AsyncVecEnv, make_async
 from .env import QuadmanipEnv, QuadmanipVectorEnv
 from .errors import (
     ConfigError,
@@ -73,6 +75,8 @@ _register()
 
 __all__ = [
     "ENV_IDS",
+    "AsyncVecEnv",
+    "make_async",
     "Model",
     "QuadmanipEnv",
     "QuadmanipVectorEnv",

@@ -24,6 +24,7 @@ import numpy as np
 from . import _outputs, errors
 from ._proto.quadmanip.v1 import env_pb2 as pb
 from ._proto.quadmanip.v1 import env_pb2_grpc as pb_grpc
+from .asynchronous import AsyncVecEnv
 from .env import QuadmanipVectorEnv, _config_json, _task_id
 
 if TYPE_CHECKING:
@@ -106,6 +107,84 @@ def _pump(responses: Any, inbox: queue.Queue) -> None:
     inbox.put(None)
 
 
+class _Stream:
+    """A bidirectional call whose responses a reader thread hands over, so that every wait for
+    one is bounded by ``timeout`` (a stream has no per-message deadline of its own). The reader
+    holds the call and the inbox, not the env, so that an env dropped without ``close()`` is
+    still collected (its ``__del__`` ends the stream)."""
+
+    def __init__(self, method: Any, metadata: tuple, timeout: float | None) -> None:
+        self._requests: queue.Queue = queue.Queue()
+        self._inbox: queue.Queue = queue.Queue()
+        self._timeout = timeout
+        self._responses = method(iter(self._requests.get, None), metadata=metadata)
+        reader = threading.Thread(
+            target=_pump, args=(self._responses, self._inbox), name="quadmanip-stream", daemon=True
+        )
+        reader.start()
+
+    def put(self, request: Any) -> None:
+        self._requests.put(request)
+
+    def get(self, what: str) -> Any:
+        """The next response; a server that stays silent for ``timeout`` ends the stream and
+        raises :class:`~quadmanip.errors.ServerUnavailableError`."""
+        try:
+            got = self._inbox.get(timeout=self._timeout)
+        except queue.Empty:
+            self._responses.cancel()
+            raise errors.ServerUnavailableError(
+                f"no {what} within {self._timeout} s (the stream is closed)", "DEADLINE_EXCEEDED"
+            ) from None
+        if isinstance(got, grpc.RpcError):
+            _raise(got)
+        if got is None:
+            raise errors.RemoteError("the server ended the stream", "CANCELLED")
+        return got
+
+    def end(self) -> None:
+        self._requests.put(None)
+
+
+def _connect(
+    address: str, root_certificates: bytes | None, token: str | None, timeout: float | None
+) -> tuple[grpc.Channel, pb_grpc.EnvServiceStub, tuple]:
+    """A channel to ``address``, its stub and the call metadata (the bearer token)."""
+    if timeout is not None and (
+        isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not 0 < timeout < math.inf
+    ):
+        raise errors.ConfigError(f"invalid configuration: `timeout`: must be > 0 s or None, got {timeout!r}")
+    opts = [
+        ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
+        ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
+    ]
+    if root_certificates is not None:
+        creds = grpc.ssl_channel_credentials(root_certificates=root_certificates)
+        channel = grpc.secure_channel(address, creds, options=opts)
+    else:
+        channel = grpc.insecure_channel(address, options=opts)
+    token = token if token is not None else os.environ.get("QUADMANIP_TOKEN")
+    md = (("authorization", f"Bearer {token}"),) if token else ()
+    return channel, pb_grpc.EnvServiceStub(channel), md
+
+
+def _spec_dict(spec: pb.Spec) -> dict[str, Any]:
+    """A ``Spec`` message as the native ``spec_json()`` has it."""
+    return {
+        "task": spec.task,
+        "action_mode": spec.action_mode,
+        "obs_dim": spec.observation.shape[0],
+        "act_dim": spec.action.shape[0],
+        "obs_names": list(spec.obs_names),
+        "action_names": list(spec.action_names),
+        "obs_low": list(spec.observation.low),
+        "obs_high": list(spec.observation.high),
+        "control_dt": spec.control_dt,
+        "max_steps": spec.max_steps,
+        "reward_terms": list(spec.reward_terms),
+    }
+
+
 class RemoteBatch:
     """A server-side batch with the interface of the native ``VecEnv``."""
 
@@ -123,22 +202,7 @@ class RemoteBatch:
         streaming: bool = False,
         root_certificates: bytes | None = None,
     ) -> None:
-        if timeout is not None and (
-            isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not 0 < timeout < math.inf
-        ):
-            raise errors.ConfigError(f"invalid configuration: `timeout`: must be > 0 s or None, got {timeout!r}")
-        opts = [
-            ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
-            ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
-        ]
-        if root_certificates is not None:
-            creds = grpc.ssl_channel_credentials(root_certificates=root_certificates)
-            self._channel = grpc.secure_channel(address, creds, options=opts)
-        else:
-            self._channel = grpc.insecure_channel(address, options=opts)
-        self._stub = pb_grpc.EnvServiceStub(self._channel)
-        token = token if token is not None else os.environ.get("QUADMANIP_TOKEN")
-        self._md = (("authorization", f"Bearer {token}"),) if token else ()
+        self._channel, self._stub, self._md = _connect(address, root_certificates, token, timeout)
         self._timeout = timeout
         spec = self._call(
             self._stub.CreateSession,
@@ -156,19 +220,7 @@ class RemoteBatch:
         self.autoreset = spec.autoreset
         self.obs_dim = spec.observation.shape[0]
         self.act_dim = spec.action.shape[0]
-        self._spec = {
-            "task": spec.task,
-            "action_mode": spec.action_mode,
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "obs_names": list(spec.obs_names),
-            "action_names": list(spec.action_names),
-            "obs_low": list(spec.observation.low),
-            "obs_high": list(spec.observation.high),
-            "control_dt": spec.control_dt,
-            "max_steps": spec.max_steps,
-            "reward_terms": list(spec.reward_terms),
-        }
+        self._spec = _spec_dict(spec)
         self._config = spec.config_json
         self._out = self._after_reset(
             np.zeros((self.num_envs, self.obs_dim), np.float32), np.zeros((self.num_envs, self.act_dim), np.float32)
@@ -176,20 +228,7 @@ class RemoteBatch:
         self._closed = False
         # Streaming: one bidirectional StreamStep call carries every step (no per-call
         # set-up); the server closes the session when the stream ends.
-        # A reader thread hands the responses over, so that each step waits at most `timeout`
-        # for its answer (a stream has no per-message deadline of its own).
-        self._requests: queue.Queue | None = None
-        self._responses = None
-        self._inbox: queue.Queue = queue.Queue()
-        if streaming:
-            self._requests = queue.Queue()
-            self._responses = self._stub.StreamStep(iter(self._requests.get, None), metadata=self._md)
-            # The reader holds the stream and the inbox, not `self`, so that a batch dropped
-            # without close() is still collected (its __del__ ends the stream).
-            reader = threading.Thread(
-                target=_pump, args=(self._responses, self._inbox), name="quadmanip-stream", daemon=True
-            )
-            reader.start()
+        self._stream = _Stream(self._stub.StreamStep, self._md, timeout) if streaming else None
 
     def _call(self, fn, req):
         if getattr(self, "_closed", False):
@@ -236,25 +275,16 @@ class RemoteBatch:
 
     def step(self, actions: np.ndarray) -> _outputs.Outputs:
         req = pb.StepRequest(session_id=self._id, actions=_tensor(actions))
-        if self._requests is not None and self._responses is not None:
+        if self._stream is not None:
             if self._closed:
                 raise errors.RemoteError("this remote env is closed", "CANCELLED")
-            self._requests.put(req)
+            self._stream.put(req)
             try:
-                got = self._inbox.get(timeout=self._timeout)
-            except queue.Empty:
-                # The server stopped answering: end the stream and say so.
+                r = self._stream.get("step response")
+            except errors.ServerUnavailableError:
                 self._closed = True
-                self._responses.cancel()
                 self._channel.close()
-                raise errors.ServerUnavailableError(
-                    f"no step response within {self._timeout} s (the stream is closed)", "DEADLINE_EXCEEDED"
-                ) from None
-            if isinstance(got, grpc.RpcError):
-                _raise(got)
-            if got is None:
-                raise errors.RemoteError("the server ended the stream", "CANCELLED")
-            r = got
+                raise
         else:
             r = self._call(self._stub.Step, req)
         # Decoded once: every column the core declares, by its name.
@@ -281,8 +311,8 @@ class RemoteBatch:
         if getattr(self, "_closed", True):
             return
         self._closed = True
-        if self._requests is not None:
-            self._requests.put(None)  # ends the stream, which closes the session
+        if self._stream is not None:
+            self._stream.end()  # ends the stream, which closes the session
         try:
             self._stub.CloseSession(pb.SessionRef(session_id=self._id), metadata=self._md, timeout=5.0)
         except grpc.RpcError:
@@ -294,6 +324,146 @@ class RemoteBatch:
             self.close()
         except Exception:
             pass
+
+
+class RemoteAsyncBatch:
+    """A server-side asynchronous batch (``EnvService.AsyncStep``, one stream that is the
+    batch) with the interface of the native ``AsyncVecEnv``. Misuse that would end the stream
+    (an env sent twice, an env in flight, a non-finite action) is refused here, before sending."""
+
+    def __init__(
+        self,
+        address: str,
+        task: str,
+        action_mode: str = "dob",
+        num_envs: int = 1,
+        batch_size: int | None = None,
+        seed: int = 0,
+        config_json: str = "{}",
+        token: str | None = None,
+        timeout: float | None = 60.0,
+        threads: int | None = None,
+        root_certificates: bytes | None = None,
+    ) -> None:
+        self._closed = True
+        self._channel, stub, md = _connect(address, root_certificates, token, timeout)
+        self._stream = _Stream(stub.AsyncStep, md, timeout)
+        session = pb.CreateSessionRequest(
+            task=task, action_mode=action_mode, num_envs=int(num_envs), seed=int(seed), config_json=config_json
+        )
+        self._stream.put(
+            pb.AsyncRequest(
+                create=pb.AsyncCreate(session=session, batch_size=int(batch_size or 0), threads=int(threads or 0))
+            )
+        )
+        self._closed = False
+        spec = self._get("spec").spec
+        self.num_envs = spec.num_envs
+        self.batch_size = int(batch_size or spec.num_envs)
+        self._spec = _spec_dict(spec)
+        self._config = spec.config_json
+        self._in_flight = np.zeros(self.num_envs, bool)
+
+    def _get(self, what: str) -> Any:
+        if self._closed:
+            raise errors.RemoteError("this remote env is closed", "CANCELLED")
+        try:
+            return self._stream.get(what)
+        except errors.QuadmanipError:
+            self.close()  # the stream has ended
+            raise
+
+    def _refuse(self, name: str, reason: str) -> errors.InvalidInputError:
+        err = errors.InvalidInputError(f"invalid input `{name}`: {reason}")
+        err.field = name
+        return err
+
+    def spec_json(self) -> str:
+        return json.dumps(self._spec)
+
+    def config_json(self) -> str:
+        return self._config
+
+    def async_reset(self, seed: int | None = None) -> None:
+        if self._in_flight.any():
+            raise self._refuse(
+                "async_reset", f"{int(self._in_flight.sum())} envs are in flight; a remote batch resets with none"
+            )
+        req = pb.AsyncReset() if seed is None else pb.AsyncReset(seed=int(seed))
+        self._stream.put(pb.AsyncRequest(reset=req))
+        self._in_flight[:] = True
+
+    def send(self, actions: np.ndarray, env_id: np.ndarray) -> None:
+        ids = np.asarray(env_id, np.int64)
+        if ((ids < 0) | (ids >= self.num_envs)).any():
+            raise self._refuse("env_id", f"not an env: {ids[(ids < 0) | (ids >= self.num_envs)][0]}")
+        if len(np.unique(ids)) != len(ids):
+            raise self._refuse("env_id", "an env appears twice")
+        if self._in_flight[ids].any():
+            i = int(ids[self._in_flight[ids]][0])
+            raise self._refuse("env_id", f"env {i} is in flight: recv it before sending it an action")
+        if not np.isfinite(actions).all():
+            raise self._refuse("actions", "non-finite value")
+        self._stream.put(pb.AsyncRequest(send=pb.AsyncSend(env_ids=ids.tolist(), actions=_tensor(actions))))
+        self._in_flight[ids] = True
+
+    def recv(self) -> _outputs.Outputs:
+        n = int(self._in_flight.sum())
+        if n < self.batch_size:
+            raise self._refuse(
+                "recv", f"would wait forever: {n} envs are in flight and a batch is {self.batch_size}; send first"
+            )
+        r = self._get("batch")
+        out = {name: _array(getattr(r.batch, name)) for name in _outputs.COLUMNS}
+        out["env_id"] = ids = np.asarray(r.env_ids, np.int64)
+        self._in_flight[ids] = False
+        return out
+
+    def close(self) -> None:
+        if getattr(self, "_closed", True):
+            return
+        self._closed = True
+        self._stream.end()  # the batch lives as long as its stream
+        self._channel.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def make_async(
+    address: str,
+    env_id: str = "quadmanip/Reach-v1",
+    num_envs: int = 1,
+    batch_size: int | None = None,
+    action_mode: str = "dob",
+    seed: int = 0,
+    token: str | None = None,
+    threads: int | None = None,
+    root_certificates: bytes | None = None,
+    timeout: float | None = 60.0,
+    **config: Any,
+) -> AsyncVecEnv:
+    """A remote asynchronous batch (:func:`quadmanip.make_async` semantics: ``send``/``recv``,
+    ``info["env_id"]``) over one ``AsyncStep`` stream; the server's worker threads (``threads``,
+    default one per core there) step each env as its action arrives. Every wait for a batch is
+    bounded by ``timeout``. Env ``i``'s rollout is bit for bit the in-process one's."""
+    backend = RemoteAsyncBatch(
+        address,
+        _task_id(env_id),
+        action_mode,
+        num_envs,
+        batch_size,
+        seed,
+        _config_json(config),
+        token,
+        timeout=timeout,
+        threads=threads,
+        root_certificates=root_certificates,
+    )
+    return AsyncVecEnv(env_id, num_envs=num_envs, batch_size=batch_size, action_mode=action_mode, _backend=backend)
 
 
 def make_vec(
@@ -369,4 +539,4 @@ def make_sb3_vec_env(
     )
 
 
-__all__ = ["RemoteBatch", "make_vec", "make_sb3_vec_env"]
+__all__ = ["RemoteAsyncBatch", "RemoteBatch", "make_async", "make_vec", "make_sb3_vec_env"]

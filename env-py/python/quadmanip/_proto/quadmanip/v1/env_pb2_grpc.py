@@ -59,6 +59,11 @@ class EnvServiceStub:
                 request_serializer=quadmanip_dot_v1_dot_env__pb2.StepRequest.SerializeToString,
                 response_deserializer=quadmanip_dot_v1_dot_env__pb2.StepResponse.FromString,
                 _registered_method=True)
+        self.AsyncStep = channel.stream_stream(
+                '/quadmanip.v1.EnvService/AsyncStep',
+                request_serializer=quadmanip_dot_v1_dot_env__pb2.AsyncRequest.SerializeToString,
+                response_deserializer=quadmanip_dot_v1_dot_env__pb2.AsyncResponse.FromString,
+                _registered_method=True)
         self.ReferenceAction = channel.unary_unary(
                 '/quadmanip.v1.EnvService/ReferenceAction',
                 request_serializer=quadmanip_dot_v1_dot_env__pb2.SessionRef.SerializeToString,
@@ -116,6 +121,13 @@ class EnvServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def AsyncStep(self, request_iterator, context):
+        """Asynchronous stepping (EnvPool's send/recv): see AsyncRequest.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def ReferenceAction(self, request, context):
         """Missing associated documentation comment in .proto file."""
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
@@ -168,6 +180,11 @@ def add_EnvServiceServicer_to_server(servicer, server):
                     servicer.StreamStep,
                     request_deserializer=quadmanip_dot_v1_dot_env__pb2.StepRequest.FromString,
                     response_serializer=quadmanip_dot_v1_dot_env__pb2.StepResponse.SerializeToString,
+            ),
+            'AsyncStep': grpc.stream_stream_rpc_method_handler(
+                    servicer.AsyncStep,
+                    request_deserializer=quadmanip_dot_v1_dot_env__pb2.AsyncRequest.FromString,
+                    response_serializer=quadmanip_dot_v1_dot_env__pb2.AsyncResponse.SerializeToString,
             ),
             'ReferenceAction': grpc.unary_unary_rpc_method_handler(
                     servicer.ReferenceAction,
@@ -325,6 +342,33 @@ class EnvService:
             '/quadmanip.v1.EnvService/StreamStep',
             quadmanip_dot_v1_dot_env__pb2.StepRequest.SerializeToString,
             quadmanip_dot_v1_dot_env__pb2.StepResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def AsyncStep(request_iterator,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.stream_stream(
+            request_iterator,
+            target,
+            '/quadmanip.v1.EnvService/AsyncStep',
+            quadmanip_dot_v1_dot_env__pb2.AsyncRequest.SerializeToString,
+            quadmanip_dot_v1_dot_env__pb2.AsyncResponse.FromString,
             options,
             channel_credentials,
             insecure,
