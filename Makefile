@@ -10,6 +10,9 @@ BIN := target/release/quadmanip
 VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.deps-stamp
+RLLIB_VENV := .venv-rllib
+RLLIB_PY := $(RLLIB_VENV)/bin/python
+RLLIB_STAMP := $(RLLIB_VENV)/.deps-stamp
 
 .PHONY: all build demo benchmark test fmt clippy cargo-test python pytest bench bench-python python-lint toolchain clean
 
@@ -78,14 +81,26 @@ $(STAMP): requirements-dev.txt
 	$(VPY) -m pip install --quiet --no-cache-dir -r requirements-dev.txt
 	touch $(STAMP)
 
+# RLlib's virtualenv: ray[rllib] with the Gymnasium it pins, then .venv behind it (torch, the
+# quadmanip package built into .venv) through a .pth file that site processes after its own.
+$(RLLIB_STAMP): requirements-rllib.txt $(STAMP)
+	test -x $(RLLIB_PY) || $(PYTHON) -m venv $(RLLIB_VENV)
+	$(RLLIB_PY) -m pip install --quiet --no-cache-dir --upgrade pip
+	$(RLLIB_PY) -m pip install --quiet --no-cache-dir -r requirements-rllib.txt
+	echo "import site; site.addsitedir('$$(cd $(VENV) && $(CURDIR)/$(VPY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))')')" \
+		> $$($(RLLIB_PY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))')/zz_quadmanip_main_venv.pth
+	touch $(RLLIB_STAMP)
+
 # Build the quadmanip package with maturin into .venv.
 python: toolchain $(STAMP)
 	cd env-py && ../$(VENV)/bin/maturin develop --release --quiet
 	$(VPY) env-py/gen_proto.py --check
 	$(CARGO) build --release --locked --bin quadmanip-server
 
-pytest: python
-	$(VPY) -m pytest env-py/tests tests -q
+pytest: python $(RLLIB_STAMP)
+	$(VPY) -m pytest env-py/tests tests -q --ignore=tests/rllib
+	@echo "== the same package under RLlib's Gymnasium ($(RLLIB_VENV)) =="
+	$(RLLIB_PY) -m pytest env-py/tests tests/rllib -q
 
 # The Python side's lint, format and type checks (ruff.toml, mypy.ini).
 python-lint: $(STAMP)
@@ -103,4 +118,4 @@ bench-python: python
 
 clean:
 	$(CARGO) clean
-	rm -rf $(RESULTS) $(VENV)
+	rm -rf $(RESULTS) $(VENV) $(RLLIB_VENV)

@@ -61,11 +61,14 @@ def action_mode(mode: str) -> str:
     return mode
 
 
-def load_hyperparams(algo: str, task: str, mode: str, path: Path = HYPERPARAMS) -> dict[str, Any]:
-    """Hyperparameters for ``algo`` on ``task`` in ``mode``: the ``[algo.default]`` table, then
-    ``[algo."Task"]``, then ``[algo."Task".mode]`` (later tables override earlier ones)."""
-    if algo not in ALGOS:
-        raise UsageError(f"--algo: unknown algorithm {algo!r} (known: {', '.join(ALGOS)})")
+def load_hyperparams(
+    algo: str, task: str, mode: str, path: Path = HYPERPARAMS, known: tuple[str, ...] = ALGOS
+) -> dict[str, Any]:
+    """Hyperparameters for ``algo`` (one of ``known``) on ``task`` in ``mode``: the
+    ``[algo.default]`` table, then ``[algo."Task"]``, then ``[algo."Task".mode]`` (later tables
+    override earlier ones)."""
+    if algo not in known:
+        raise UsageError(f"--algo: unknown algorithm {algo!r} (known: {', '.join(known)})")
     try:
         table = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:

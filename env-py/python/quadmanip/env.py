@@ -251,7 +251,8 @@ class QuadmanipVectorEnv(_Described, Snapshots, gym.vector.VectorEnv):
         return self._native.render(index, *self._size)
 
     def close_extras(self, **kwargs: Any) -> None:
-        close = getattr(self._native, "close", None)
+        # Also runs from __del__ of an env whose constructor failed (before `_native`).
+        close = getattr(getattr(self, "_native", None), "close", None)
         if close is not None:
             close()
 
