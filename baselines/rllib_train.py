@@ -62,7 +62,7 @@ def build_config(args: argparse.Namespace, hp: dict[str, Any]):
             num_env_runners=runners,
             num_envs_per_env_runner=per_runner,
             gym_env_vectorize_mode="vector_entry_point",
-            rollout_fragment_length=int(hp.get("rollout_fragment_length", 64)),
+            rollout_fragment_length=hp.get("rollout_fragment_length", "auto"),
         )
         .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=list(hp.get("fcnet_hiddens", [128, 128]))))
         .training(**training)

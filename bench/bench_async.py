@@ -7,7 +7,7 @@ N = 256 envs (Reach-v1, ``motor`` mode), env steps/s, medians of 5 blocks, for:
   actions, ``send``; the worker threads step the other envs meanwhile;
 
 each with no policy (actions drawn at random: the env alone) and with a policy that costs time,
-a torch MLP (obs → 256 → 256 → act, one thread) run on every batch, so that stepping and
+a torch MLP (2 × 256 or 3 × 1024 hidden, one thread) run on every batch, so that stepping and
 inference can overlap; and each at two costs per env step (``physics_hz`` 1000 and 4000).
 Usage: ``python bench/bench_async.py [--quick]``.
 """
@@ -30,16 +30,12 @@ import quadmanip  # noqa: E402
 N, BATCH = 256, 64
 
 
-def mlp(obs_dim: int, act_dim: int) -> torch.nn.Module:
+def mlp(obs_dim: int, act_dim: int, width: int, depth: int) -> torch.nn.Module:
     torch.manual_seed(0)
-    return torch.nn.Sequential(
-        torch.nn.Linear(obs_dim, 256),
-        torch.nn.Tanh(),
-        torch.nn.Linear(256, 256),
-        torch.nn.Tanh(),
-        torch.nn.Linear(256, act_dim),
-        torch.nn.Tanh(),
-    )
+    layers: list[torch.nn.Module] = []
+    for k in range(depth):
+        layers += [torch.nn.Linear(obs_dim if k == 0 else width, width), torch.nn.Tanh()]
+    return torch.nn.Sequential(*layers, torch.nn.Linear(width, act_dim), torch.nn.Tanh())
 
 
 def policy_fn(net: torch.nn.Module | None, act_dim: int):
@@ -92,12 +88,17 @@ def main() -> None:
     print(f"N = {N}, batch_size = {BATCH}, Reach-v1 motor, {os.cpu_count()} cores; env steps/s, median of {reps}")
     print("| policy | physics | sync (make_vec) | async (make_async) | async / sync |")
     print("|---|---|---|---|---|")
-    for name, net in (("random", None), ("MLP 2x256 (torch, 1 thread)", mlp(od, ad))):
+    policies = (
+        ("random", None),
+        ("MLP 2x256", mlp(od, ad, 256, 2)),
+        ("MLP 3x1024", mlp(od, ad, 1024, 3)),
+    )
+    for name, net in policies:
         for hz in (1000.0, 4000.0):
             cfg = dict(kw, physics_hz=hz)
             s = rate_sync(policy_fn(net, ad), steps, reps, **cfg)
             a = rate_async(policy_fn(net, ad), steps, reps, **cfg)
-            print(f"| {name} | {hz / 1000:.0f} kHz | {s:,.0f} | {a:,.0f} | {a / s:.2f}x |".replace(",", " "))
+            print(f"| {name} | {hz / 1000:.0f} kHz | {s:_.0f} | {a:_.0f} | {a / s:.2f}x |".replace("_", " "))
 
 
 if __name__ == "__main__":

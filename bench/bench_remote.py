@@ -3,7 +3,8 @@
 Starts ``quadmanip-server`` on a loopback port and prints, in one run, env steps/s of the
 in-process ``make_vec`` batch and of the remote one (unary ``Step`` and bidirectional
 ``StreamStep``) for N ∈ {1, 64, 256, 1024}, plus the round-trip latency of a step (N = 1)
-against an empty RPC on the same channel. Medians of 5 blocks.
+against an empty RPC on the same channel, and the time to connect (a new channel, a session and
+its first reset). Medians of 5 blocks.
 Usage: ``python bench/bench_remote.py [--quick]``.
 """
 
@@ -83,6 +84,15 @@ def main() -> None:
         local1.reset(seed=0)
         step_local = 1e6 / median_rate(lambda: [local1.step(local1.unwrapped.reference_actions()) for _ in range(k)], k)
         v.close()
+        # Connecting: a new channel and session on loopback, until the first reset answers.
+        connects = []
+        for _ in range(5 if args.quick else 20):
+            t = time.perf_counter()
+            c = remote.make_vec(address, "Reach-v1", num_envs=1)
+            c.reset(seed=0)
+            connects.append((time.perf_counter() - t) * 1e3)
+            c.close()
+        connect_ms = statistics.median(connects)
     finally:
         proc.terminate()
         proc.wait(30)
@@ -91,6 +101,7 @@ def main() -> None:
     for n, local, u, s in rows:
         print(f"{n:>5} {local:>14,.0f} {u:>14,.0f} {s:>14,.0f} {u / local:>8.0%} {s / local:>9.0%}")
     print(f"round trip, N=1: step {step:.0f} us (in-process {step_local:.0f} us), empty RPC {ping:.0f} us")
+    print(f"connect (channel + CreateSession + first Reset), loopback: {connect_ms:.1f} ms median (target < 100 ms)")
     print("SPEC target: remote >= 70 % of in-process at N = 256")
 
 

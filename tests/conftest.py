@@ -14,11 +14,11 @@ SERVER = Path(os.environ.get("QUADMANIP_SERVER_BIN", ROOT / "target" / "release"
 
 
 class Server:
-    def __init__(self, *args: str, env: dict | None = None) -> None:
+    def __init__(self, *args: str, addr: str = "127.0.0.1:0", env: dict | None = None) -> None:
         if not SERVER.exists():
             pytest.fail(f"{SERVER} not built (make python builds it)")
         self.proc = subprocess.Popen(
-            [str(SERVER), "--addr", "127.0.0.1:0", *args],
+            [str(SERVER), "--addr", addr, *args],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,

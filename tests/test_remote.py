@@ -247,6 +247,7 @@ def test_python_reflection_client_lists_every_service(server):
         services = set(db.get_services())
         assert {
             "quadmanip.v1.EnvService",
+            "dm_env_rpc.v1.Environment",
             "grpc.health.v1.Health",
             "grpc.reflection.v1.ServerReflection",
             "grpc.reflection.v1alpha.ServerReflection",
@@ -275,6 +276,37 @@ def test_a_server_that_stops_answering_raises_after_the_timeout(make_server, str
     finally:
         os.kill(srv.proc.pid, signal.SIGCONT)
     venv.close()
+
+
+@pytest.mark.parametrize("streaming", [False, True])
+def test_a_killed_server_is_reported_in_time_and_reconnect_resumes_on_its_restart(make_server, streaming):
+    srv = make_server()
+    addr = srv.address
+    zeros = np.zeros((2, 6), np.float32)
+    plain = remote.make_vec(addr, "Reach-v1", num_envs=2, streaming=streaming, timeout=5.0)
+    again = remote.make_vec(addr, "Reach-v1", num_envs=2, streaming=streaming, timeout=20.0, reconnect=True)
+    for v in (plain, again):
+        v.reset(seed=0)
+        v.step(zeros)
+    before = again.step(zeros)[0]
+    srv.proc.send_signal(signal.SIGKILL)
+    srv.proc.wait(10)
+    t0 = time.monotonic()
+    with pytest.raises(errors.ServerUnavailableError):
+        plain.step(zeros)
+    assert time.monotonic() - t0 < 5.0
+    # The server comes back on the same address while the reconnecting client waits for it.
+    restarted = threading.Timer(1.0, lambda: make_server(addr=addr))
+    restarted.start()
+    obs, rew, term, trunc, _ = again.step(zeros)
+    restarted.join()
+    assert trunc.all() and not term.any() and (rew == 0).all()
+    assert obs.tobytes() == before.tobytes()  # the interrupted episodes end where they were
+    obs, _, _, _, info = again.step(zeros)  # next_step mode: this step resets
+    assert info["autoreset"].all() and again.observation_space.contains(obs)
+    obs, rew, term, trunc, _ = again.step(zeros)
+    assert np.isfinite(rew).all() and not trunc.any()
+    again.close()
 
 
 def test_a_dropped_streaming_batch_is_collected_and_frees_its_session(server):

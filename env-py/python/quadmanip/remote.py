@@ -16,6 +16,7 @@ import math
 import os
 import queue
 import threading
+import time
 from typing import TYPE_CHECKING, Any
 
 import grpc
@@ -201,20 +202,21 @@ class RemoteBatch:
         timeout: float | None = 60.0,
         streaming: bool = False,
         root_certificates: bytes | None = None,
+        reconnect: bool = False,
     ) -> None:
         self._channel, self._stub, self._md = _connect(address, root_certificates, token, timeout)
         self._timeout = timeout
-        spec = self._call(
-            self._stub.CreateSession,
-            pb.CreateSessionRequest(
-                task=task,
-                action_mode=action_mode,
-                num_envs=int(num_envs),
-                seed=int(seed),
-                autoreset=autoreset,
-                config_json=config_json,
-            ),
+        self._reconnect = bool(reconnect)
+        self._pending_reset: _outputs.Outputs | None = None
+        self._create_request = pb.CreateSessionRequest(
+            task=task,
+            action_mode=action_mode,
+            num_envs=int(num_envs),
+            seed=int(seed),
+            autoreset=autoreset,
+            config_json=config_json,
         )
+        spec = self._call(self._stub.CreateSession, self._create_request)
         self._id = spec.session_id
         self.num_envs = spec.num_envs
         self.autoreset = spec.autoreset
@@ -273,7 +275,55 @@ class RemoteBatch:
         self._out = self._after_reset(_array(r.obs), _array(r.reference_action))
         return self._out
 
+    def _reopen(self) -> None:
+        """Creates the session again (on a restarted server at the same address), retrying for
+        up to ``timeout``; the stream too when streaming."""
+        deadline = time.monotonic() + (self._timeout if self._timeout is not None else 60.0)
+        while True:
+            try:
+                spec = self._call(self._stub.CreateSession, self._create_request)
+                break
+            except errors.ServerUnavailableError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
+        self._id = spec.session_id
+        if self._stream is not None:
+            self._stream = _Stream(self._stub.StreamStep, self._md, self._timeout)
+
+    def _interrupted(self) -> _outputs.Outputs:
+        """The outputs of a step the server died in: every episode ends truncated at the last
+        observation (no reward), and the new session's first episodes begin as the auto-reset
+        mode says (same step: in these outputs; next step: on the next step; disabled: at the
+        next reset)."""
+        self._reopen()
+        last = self._out
+        r = self._call(self._stub.Reset, pb.ResetRequest(session_id=self._id))
+        fresh = self._after_reset(_array(r.obs), _array(r.reference_action))
+        out = dict(fresh, obs=last["obs"], reference_action=last["reference_action"])
+        out["truncated"] = np.ones(self.num_envs, bool)
+        if self.autoreset == "same_step":
+            out.update(obs=fresh["obs"], reference_action=fresh["reference_action"])
+            out["final_obs"], out["has_final"] = last["obs"], np.ones(self.num_envs, bool)
+        elif self.autoreset == "next_step":
+            self._pending_reset = dict(fresh, was_reset=np.ones(self.num_envs, bool))
+        return out
+
     def step(self, actions: np.ndarray) -> _outputs.Outputs:
+        if self._pending_reset is not None:
+            # The step after an interruption resets (next_step mode): the action is not used.
+            self._out, self._pending_reset = self._pending_reset, None
+            return self._out
+        try:
+            return self._step(actions)
+        except errors.ServerUnavailableError:
+            if not self._reconnect:
+                raise
+            self._closed = False
+            self._out = self._interrupted()
+            return self._out
+
+    def _step(self, actions: np.ndarray) -> _outputs.Outputs:
         req = pb.StepRequest(session_id=self._id, actions=_tensor(actions))
         if self._stream is not None:
             if self._closed:
@@ -282,8 +332,9 @@ class RemoteBatch:
             try:
                 r = self._stream.get("step response")
             except errors.ServerUnavailableError:
-                self._closed = True
-                self._channel.close()
+                if not self._reconnect:
+                    self._closed = True
+                    self._channel.close()
                 raise
         else:
             r = self._call(self._stub.Step, req)
@@ -478,12 +529,15 @@ def make_vec(
     streaming: bool = False,
     root_certificates: bytes | None = None,
     timeout: float | None = 60.0,
+    reconnect: bool = False,
     **config: Any,
 ) -> QuadmanipVectorEnv:
     """A remote batch as a :class:`gymnasium.vector.VectorEnv` (same semantics as ``gym.make_vec``);
     ``streaming=True`` steps over one bidirectional stream instead of unary calls. Every call,
     and every streamed step, waits at most ``timeout`` seconds (``None``: forever) and then
-    raises :class:`~quadmanip.errors.ServerUnavailableError`."""
+    raises :class:`~quadmanip.errors.ServerUnavailableError`. With ``reconnect=True`` a step
+    that finds the server gone creates the session again (waiting up to ``timeout`` for a
+    server at the same address) and returns every episode as truncated."""
     backend = RemoteBatch(
         address,
         _task_id(env_id),
@@ -496,6 +550,7 @@ def make_vec(
         timeout=timeout,
         streaming=streaming,
         root_certificates=root_certificates,
+        reconnect=reconnect,
     )
     return QuadmanipVectorEnv(
         task=env_id,
@@ -517,9 +572,11 @@ def make_sb3_vec_env(
     render_mode: str | None = None,
     root_certificates: bytes | None = None,
     timeout: float | None = 60.0,
+    reconnect: bool = False,
     **config: Any,
 ) -> QuadmanipSB3VecEnv:
-    """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`)."""
+    """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`);
+    ``timeout`` and ``reconnect`` as :func:`make_vec` takes them."""
     backend = RemoteBatch(
         address,
         _task_id(env_id),
@@ -531,6 +588,7 @@ def make_sb3_vec_env(
         token,
         timeout=timeout,
         root_certificates=root_certificates,
+        reconnect=reconnect,
     )
     from .sb3 import QuadmanipSB3VecEnv
 
