@@ -8,7 +8,9 @@ N = 256 envs (Reach-v1, ``motor`` mode), env steps/s, medians of 5 blocks, for:
 
 each with no policy (actions drawn at random: the env alone) and with a policy that costs time,
 a torch MLP (2 × 256 or 3 × 1024 hidden, one thread) run on every batch, so that stepping and
-inference can overlap; and each at two costs per env step (``physics_hz`` 1000 and 4000).
+inference can overlap; and each at two costs per env step (``physics_hz`` 1000 and 4000) and
+with stragglers: 64 of the 256 envs at 4 kHz (4× the cost of a step), which a synchronous user
+steps as a second batch and the async pool holds beside the others (``mixed=``).
 Usage: ``python bench/bench_async.py [--quick]``.
 """
 
@@ -27,7 +29,7 @@ import torch  # noqa: E402
 
 import quadmanip  # noqa: E402
 
-N, BATCH = 256, 64
+N, BATCH, SLOW = 256, 64, 64
 
 
 def mlp(obs_dim: int, act_dim: int, width: int, depth: int) -> torch.nn.Module:
@@ -50,20 +52,27 @@ def policy_fn(net: torch.nn.Module | None, act_dim: int):
     return act
 
 
-def rate_sync(policy, steps: int, reps: int, **kw) -> float:
-    envs = gym.make_vec("quadmanip/Reach-v1", num_envs=N, vectorization_mode="vector_entry_point", **kw)
-    obs, _ = envs.reset(seed=0)
+def rate_sync(policy, steps: int, reps: int, straggle: bool = False, **kw) -> float:
+    """One batch of N; with ``straggle``, N - SLOW envs and SLOW 4 kHz ones in two batches
+    stepped one after the other (what a synchronous user has to do)."""
+    sizes = [(N - SLOW, kw), (SLOW, dict(kw, physics_hz=4000.0))] if straggle else [(N, kw)]
+    batches = [
+        gym.make_vec("quadmanip/Reach-v1", num_envs=n, vectorization_mode="vector_entry_point", **c) for n, c in sizes
+    ]
+    obs = [b.reset(seed=0)[0] for b in batches]
     rates = []
     for _ in range(reps):
         t = time.perf_counter()
         for _ in range(steps):
-            obs = envs.step(policy(obs))[0]
+            obs = [b.step(policy(o))[0] for b, o in zip(batches, obs)]
         rates.append(steps * N / (time.perf_counter() - t))
     return statistics.median(rates)
 
 
-def rate_async(policy, steps: int, reps: int, **kw) -> float:
-    envs = quadmanip.make_async("quadmanip/Reach-v1", num_envs=N, batch_size=BATCH, **kw)
+def rate_async(policy, steps: int, reps: int, straggle: bool = False, **kw) -> float:
+    """One pool of N (batch 64); with ``straggle``, SLOW of them at 4 kHz in the same pool."""
+    n, mixed = (N - SLOW, [(SLOW, {"physics_hz": 4000.0})]) if straggle else (N, None)
+    envs = quadmanip.make_async("quadmanip/Reach-v1", num_envs=n, batch_size=BATCH, mixed=mixed, **kw)
     envs.async_reset(seed=0)
     rates = []
     batches = steps * N // BATCH
@@ -93,12 +102,13 @@ def main() -> None:
         ("MLP 2x256", mlp(od, ad, 256, 2)),
         ("MLP 3x1024", mlp(od, ad, 1024, 3)),
     )
+    rows = (("1 kHz", False, 1000.0), ("4 kHz", False, 4000.0), (f"{SLOW} of {N} at 4 kHz", True, 1000.0))
     for name, net in policies:
-        for hz in (1000.0, 4000.0):
+        for physics, straggle, hz in rows:
             cfg = dict(kw, physics_hz=hz)
-            s = rate_sync(policy_fn(net, ad), steps, reps, **cfg)
-            a = rate_async(policy_fn(net, ad), steps, reps, **cfg)
-            print(f"| {name} | {hz / 1000:.0f} kHz | {s:_.0f} | {a:_.0f} | {a / s:.2f}x |".replace("_", " "))
+            s = rate_sync(policy_fn(net, ad), steps, reps, straggle, **cfg)
+            a = rate_async(policy_fn(net, ad), steps, reps, straggle, **cfg)
+            print(f"| {name} | {physics} | {s:_.0f} | {a:_.0f} | {a / s:.2f}x |".replace("_", " "), flush=True)
 
 
 if __name__ == "__main__":

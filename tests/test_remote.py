@@ -327,17 +327,16 @@ def _async_rollouts(envs, steps: int) -> list[list[bytes]]:
     n, ad = envs.num_envs, envs.single_action_space.shape[0]
     seen: list[list[bytes]] = [[] for _ in range(n)]
     envs.async_reset(seed=4)
+    # Every received env gets its next action, so that a batch can always fill.
     while min(len(s) for s in seen) <= steps:
         obs, _, _, _, info = envs.recv()
-        go = []
         for row, i in enumerate(info["env_id"]):
             seen[i].append(obs[row].tobytes())
-            if len(seen[i]) <= steps:
-                go.append(i)
-        if go:
-            acts = [np.random.default_rng([i, len(seen[i])]).uniform(-1, 1, ad) for i in go]
-            envs.send(np.asarray(acts, np.float32), go)
-    return seen
+        acts = [np.random.default_rng([i, len(seen[i])]).uniform(-1, 1, ad) for i in info["env_id"]]
+        envs.send(np.asarray(acts, np.float32), info["env_id"])
+    for _ in range(n // envs.batch_size):  # every env is in flight: drain them all
+        envs.recv()
+    return [s[: steps + 1] for s in seen]
 
 
 def test_remote_async_equals_in_process_async(server):

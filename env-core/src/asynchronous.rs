@@ -134,6 +134,20 @@ impl AsyncBatch {
         seed: u64,
         threads: usize,
     ) -> Result<Self> {
+        Self::mixed(vec![(config, num_envs)], batch_size, seed, threads)
+    }
+
+    /// A pool of several configurations with the same spaces (e.g. envs of two physics rates,
+    /// a share of costlier stragglers): `parts[k]` is a configuration and its number of envs;
+    /// env ids (and seed streams) run on from one part to the next. [`spec`](Self::spec) and
+    /// [`config`](Self::config) are the first part's.
+    pub fn mixed(
+        parts: Vec<(EnvConfig, usize)>,
+        batch_size: usize,
+        seed: u64,
+        threads: usize,
+    ) -> Result<Self> {
+        let num_envs: usize = parts.iter().map(|(_, n)| n).sum();
         if batch_size == 0 || batch_size > num_envs {
             return Err(Error::input(
                 "batch_size",
@@ -143,9 +157,40 @@ impl AsyncBatch {
         if threads == 0 {
             return Err(Error::input("threads", "must be at least 1"));
         }
-        let batch = Batch::new(config, num_envs, seed, AutoReset::NextStep, None)?;
-        let (spec, config) = (batch.spec().clone(), batch.config().clone());
-        let envs: Vec<Mutex<Batch>> = batch.into_singles().into_iter().map(Mutex::new).collect();
+        let mut envs: Vec<Mutex<Batch>> = Vec::with_capacity(num_envs);
+        let mut first: Option<(EnvSpec, EnvConfig)> = None;
+        for (k, (cfg, n)) in parts.into_iter().enumerate() {
+            let start = envs.len();
+            let part = Batch::with_indices(cfg, start..start + n, seed, AutoReset::NextStep, None)?;
+            match &first {
+                None => first = Some((part.spec().clone(), part.config().clone())),
+                Some((spec, _)) => {
+                    let s = part.spec();
+                    if (
+                        s.obs_names.as_slice(),
+                        s.action_names.as_slice(),
+                        &s.obs_low,
+                        &s.obs_high,
+                    ) != (
+                        spec.obs_names.as_slice(),
+                        spec.action_names.as_slice(),
+                        &spec.obs_low,
+                        &spec.obs_high,
+                    ) {
+                        return Err(Error::input(
+                            "parts",
+                            format!(
+                                "part {k} has other spaces than part 0 (a pool has one observation and action space)"
+                            ),
+                        ));
+                    }
+                }
+            }
+            envs.extend(part.into_singles().into_iter().map(Mutex::new));
+        }
+        let Some((spec, config)) = first else {
+            return Err(Error::input("parts", "a pool needs at least one part"));
+        };
         let shared = Arc::new(Shared {
             queues: Mutex::new(Queues {
                 in_flight: vec![false; envs.len()],
@@ -408,9 +453,11 @@ mod tests {
             record(&sync, &mut expected);
         }
         a.async_reset(Some(5)).unwrap();
+        // Every received env is sent its next action (envs past `steps` too, so that a batch
+        // can always fill); rows are compared up to `steps`.
         let mut count = vec![0usize; n];
         let mut received = 0;
-        while received < n * (steps + 1) {
+        while count.iter().any(|c| *c <= steps) {
             let r = a.recv().unwrap();
             assert_eq!(r.env_ids.len(), bs);
             for (row, &i) in r.env_ids.iter().enumerate() {
@@ -419,19 +466,20 @@ mod tests {
                     .iter()
                     .map(|(_, v)| rows(v, bs)[row].clone())
                     .collect();
-                assert_eq!(got, expected[i][count[i]], "env {i}, step {}", count[i]);
+                if count[i] <= steps {
+                    assert_eq!(got, expected[i][count[i]], "env {i}, step {}", count[i]);
+                }
                 count[i] += 1;
                 received += 1;
             }
-            let (ids, acts): (Vec<usize>, Vec<Vec<f32>>) = r
+            let acts: Vec<f32> = r
                 .env_ids
                 .iter()
-                .filter(|&&i| count[i] <= steps)
-                .map(|&i| (i, action(i, count[i] - 1, ad)))
-                .unzip();
-            a.send(&ids, &acts.concat()).unwrap();
+                .flat_map(|&i| action(i, count[i] - 1, ad))
+                .collect();
+            a.send(&r.env_ids, &acts).unwrap();
         }
-        assert!(count.iter().all(|c| *c == steps + 1), "{count:?}");
+        assert!(received >= n * (steps + 1), "{count:?}");
     }
 
     #[test]
@@ -457,6 +505,42 @@ mod tests {
         assert!(AsyncBatch::new(cfg(TaskKind::Reach), 4, 5, 0, 2).is_err());
         assert!(AsyncBatch::new(cfg(TaskKind::Reach), 4, 0, 0, 2).is_err());
         assert!(AsyncBatch::new(cfg(TaskKind::Reach), 4, 2, 0, 0).is_err());
+    }
+
+    #[test]
+    fn a_mixed_pool_steps_each_part_as_its_own_batch() {
+        let mut slow = cfg(TaskKind::Reach);
+        slow.physics_hz = 4000.0;
+        let a =
+            AsyncBatch::mixed(vec![(cfg(TaskKind::Reach), 2), (slow.clone(), 2)], 4, 1, 2).unwrap();
+        let ad = a.spec().act_dim;
+        let mut want = Batch::with_indices(slow, 2..4, 1, AutoReset::NextStep, None).unwrap();
+        a.async_reset(Some(1)).unwrap();
+        want.reset(Some(1)).unwrap();
+        for k in 0..20 {
+            let r = a.recv().unwrap();
+            let od = a.spec().obs_dim;
+            let Values::F32(obs) = &r.columns[0].1 else {
+                panic!("obs is float32")
+            };
+            for (row, &i) in r.env_ids.iter().enumerate() {
+                if i >= 2 {
+                    let w = &want.observations()[(i - 2) * od..(i - 1) * od];
+                    assert_eq!(&obs[row * od..(row + 1) * od], w, "env {i}, step {k}");
+                }
+            }
+            let acts: Vec<f32> = r.env_ids.iter().flat_map(|&i| action(i, k, ad)).collect();
+            a.send(&r.env_ids, &acts).unwrap();
+            let w: Vec<f32> = (2..4).flat_map(|i| action(i, k, ad)).collect();
+            want.step(&w).unwrap();
+        }
+        let other = AsyncBatch::mixed(
+            vec![(cfg(TaskKind::Reach), 2), (cfg(TaskKind::PickPlace), 2)],
+            2,
+            0,
+            1,
+        );
+        assert!(other.is_err(), "a pool has one action space");
     }
 
     #[test]

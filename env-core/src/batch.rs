@@ -204,14 +204,27 @@ impl Batch {
         autoreset: AutoReset,
         pool: Option<Arc<rayon::ThreadPool>>,
     ) -> Result<Self> {
-        if num_envs == 0 || num_envs > MAX_ENVS {
+        Self::with_indices(config, 0..num_envs, seed, autoreset, pool)
+    }
+
+    /// The envs of indices `indices` (each draws from `(seed, index)`), as a batch: a part
+    /// of a larger set of envs, e.g. one configuration of a mixed asynchronous pool.
+    pub(crate) fn with_indices(
+        config: EnvConfig,
+        indices: std::ops::Range<usize>,
+        seed: u64,
+        autoreset: AutoReset,
+        pool: Option<Arc<rayon::ThreadPool>>,
+    ) -> Result<Self> {
+        let num_envs = indices.len();
+        if num_envs == 0 || indices.end > MAX_ENVS {
             return Err(Error::input(
                 "num_envs",
                 format!("must be in 1..={MAX_ENVS}, got {num_envs}"),
             ));
         }
         let shared = EnvShared::new(config)?;
-        let envs = (0..num_envs)
+        let envs = indices
             .map(|i| Env::new(shared.clone(), i as u64, seed))
             .collect::<Result<Vec<_>>>()?;
         let od = shared.spec.obs_dim;

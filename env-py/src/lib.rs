@@ -471,7 +471,8 @@ struct PyAsyncVecEnv {
 #[pymethods]
 impl PyAsyncVecEnv {
     #[new]
-    #[pyo3(signature = (task, action_mode = "dob", num_envs = 1, batch_size = None, seed = 0, config_json = "{}", threads = None))]
+    #[pyo3(signature = (task, action_mode = "dob", num_envs = 1, batch_size = None, seed = 0, config_json = "{}", threads = None, mixed = Vec::new()))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
         action_mode: &str,
@@ -480,15 +481,19 @@ impl PyAsyncVecEnv {
         seed: u64,
         config_json: &str,
         threads: Option<usize>,
+        mixed: Vec<(usize, String)>,
     ) -> PyResult<Self> {
         guarded(|| {
-            let cfg = config_of(task, action_mode, config_json)?;
+            let mut parts = vec![(config_of(task, action_mode, config_json)?, num_envs)];
+            for (n, json) in &mixed {
+                parts.push((config_of(task, action_mode, json)?, *n));
+            }
+            let total: usize = parts.iter().map(|(_, n)| n).sum();
             let threads = threads.unwrap_or_else(|| {
                 std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
             });
-            let inner =
-                AsyncBatch::new(cfg, num_envs, batch_size.unwrap_or(num_envs), seed, threads)
-                    .map_err(py_err)?;
+            let inner = AsyncBatch::mixed(parts, batch_size.unwrap_or(total), seed, threads)
+                .map_err(py_err)?;
             Ok(Self { inner })
         })
     }

@@ -51,18 +51,16 @@ def test_partial_batches_keep_each_envs_rollout():
     envs = quadmanip.make_async("Reach-v1", num_envs=n, batch_size=bs, threads=2, **KW)
     envs.async_reset(seed=3)
     count = [0] * n
+    # Every received env gets its next action (those past `steps` too, so that a batch can
+    # always fill); rows are compared up to `steps`.
     while min(count) <= steps:
         obs, _, _, _, info = envs.recv()
         assert obs.shape == (bs, envs.single_observation_space.shape[0])
-        go = []
         for row, i in enumerate(info["env_id"]):
-            assert obs[row].tobytes() == want[i][count[i]].tobytes(), (i, count[i])
-            count[i] += 1
             if count[i] <= steps:
-                go.append(i)
-        if go:
-            envs.send(np.stack([_action(i, count[i] - 1, ad) for i in go]), go)
-    assert count == [steps + 1] * n
+                assert obs[row].tobytes() == want[i][count[i]].tobytes(), (i, count[i])
+            count[i] += 1
+        envs.send(np.stack([_action(i, count[i] - 1, ad) for i in info["env_id"]]), info["env_id"])
 
 
 def test_misuse_is_refused_by_type():
@@ -95,3 +93,21 @@ def test_misuse_is_refused_by_type():
     with pytest.raises(errors.ConfigError, match="no_such"):
         quadmanip.make_async("Reach-v1", num_envs=4, no_such=1)
     assert envs.max_steps == 500 and envs.config["episode_seconds"] == 10.0
+
+
+def test_a_mixed_pool_runs_each_part_with_its_own_configuration():
+    plain = quadmanip.make_async("Reach-v1", num_envs=4, action_mode="motor")
+    mixed = quadmanip.make_async("Reach-v1", num_envs=2, action_mode="motor", mixed=[(2, {"physics_hz": 4000.0})])
+    assert mixed.num_envs == 4 and mixed.batch_size == 4
+    rows = []
+    for envs in (plain, mixed):
+        envs.reset(seed=2)
+        for k in range(5):
+            acts = np.stack([_action(i, k, 6) for i in range(4)])
+            obs, _, _, _, info = envs.step(acts, np.arange(4))
+        rows.append(obs[np.argsort(info["env_id"])])
+    # The first part is the plain pool's envs 0 and 1; the 4 kHz part steps other physics.
+    assert rows[0][:2].tobytes() == rows[1][:2].tobytes()
+    assert rows[0][2:].tobytes() != rows[1][2:].tobytes()
+    with pytest.raises(errors.InvalidInputError, match="other spaces"):
+        quadmanip.make_async("Reach-v1", num_envs=2, mixed=[(2, {"limits": {"arena_half": [4.0, 4.0, 2.0]}})])

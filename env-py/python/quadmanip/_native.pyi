@@ -62,6 +62,7 @@ class AsyncVecEnv:
         seed: int = 0,
         config_json: str = "{}",
         threads: int | None = None,
+        mixed: list[tuple[int, str]] = ...,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...

@@ -46,11 +46,14 @@ class AsyncVecEnv(_Described):
         action_mode: str = "dob",
         seed: int = 0,
         threads: int | None = None,
+        mixed: list[tuple[int, dict[str, Any]]] | None = None,
         _backend: Any = None,
         **config: Any,
     ) -> None:
         n = _checks.num_envs(num_envs)
-        bs = n if batch_size is None else _checks.integer("batch_size", batch_size, 1, n)
+        parts = [(_checks.num_envs(k), _config_json({**config, **extra})) for k, extra in (mixed or [])]
+        total = n + sum(k for k, _ in parts)
+        bs = total if batch_size is None else _checks.integer("batch_size", batch_size, 1, total)
         if _backend is not None:
             self._native = _backend
         else:
@@ -62,6 +65,7 @@ class AsyncVecEnv(_Described):
                 _checks.integer("seed", seed, 0, _checks.MAX_SEED),
                 _config_json(config),
                 _checks.threads(threads),
+                parts,
             )
         self.num_envs: int = self._native.num_envs
         self.batch_size: int = self._native.batch_size
@@ -141,5 +145,7 @@ def make_async(
     """``num_envs`` envs of ``env_id`` (``"quadmanip/Reach-v1"`` or ``"Reach-v1"``), returned
     ``batch_size`` at a time (default: all), stepped on ``threads`` Rust worker threads
     (default: one per core). Other keywords: ``action_mode``, ``seed`` and configuration
-    overrides, as :func:`gymnasium.make_vec` takes them."""
+    overrides, as :func:`gymnasium.make_vec` takes them, and ``mixed``: more envs with further
+    overrides, ``[(count, overrides), …]`` (same spaces; ids run on after the first
+    ``num_envs``), e.g. ``mixed=[(64, {"physics_hz": 4000})]`` for a share of costlier envs."""
     return AsyncVecEnv(env_id, num_envs=num_envs, batch_size=batch_size, **kwargs)
