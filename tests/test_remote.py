@@ -4,6 +4,8 @@ graceful shutdown, and SB3 training through the remote VecEnv."""
 import os
 import pickle
 import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -162,8 +164,6 @@ def test_sigterm_during_load_ends_cleanly(make_server):
 
 
 def test_tls_and_token_together(make_server, tmp_path):
-    import subprocess
-
     cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
     subprocess.run(
         [
@@ -199,9 +199,6 @@ def test_tls_and_token_together(make_server, tmp_path):
 
 
 def test_a_client_killed_mid_stream_frees_its_session(server):
-    import subprocess
-    import sys
-
     import grpc
 
     child = subprocess.Popen(
@@ -358,3 +355,15 @@ def test_remote_async_equals_in_process_async(server):
     with pytest.raises(errors.ConfigError, match="reach.pos_tolx"):
         remote.make_async(server.address, "Reach-v1", num_envs=2, reach={"pos_tolx": 1})
     remote_envs.close()
+
+
+def test_the_remote_client_needs_neither_sb3_nor_torch():
+    # quadmanip[remote] is grpcio + protobuf: importing the client (and making its envs) must
+    # not pull in Stable-Baselines3 or torch.
+    code = (
+        "import sys\n"
+        "from quadmanip import remote\n"
+        "assert 'stable_baselines3' not in sys.modules and 'torch' not in sys.modules, sorted(sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
