@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import grpc
 import numpy as np
 
-from . import _outputs, errors
+from . import _checks, _outputs, errors
 from ._proto.quadmanip.v1 import env_pb2 as pb
 from ._proto.quadmanip.v1 import env_pb2_grpc as pb_grpc
 from .asynchronous import AsyncVecEnv
@@ -424,10 +424,8 @@ class RemoteAsyncBatch:
             self.close()  # the stream has ended
             raise
 
-    def _refuse(self, name: str, reason: str) -> errors.InvalidInputError:
-        err = errors.InvalidInputError(f"invalid input `{name}`: {reason}")
-        err.field = name
-        return err
+    def _refuse(self, name: str, reason: str) -> errors.QuadmanipError:
+        return _checks._fail(errors.InvalidInputError, name, reason)
 
     def spec_json(self) -> str:
         return json.dumps(self._spec)
