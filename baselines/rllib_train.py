@@ -30,7 +30,7 @@ SPECIAL = ("env", "env_runners", "envs_per_env_runner", "rollout_fragment_length
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--task", default="Reach-v1", help="Gymnasium id (quadmanip/Reach-v1) or short id (Reach-v1)")
-    ap.add_argument("--action-mode", default="dob", help="motor, dob or setpoint")
+    ap.add_argument("--action-mode", default="dob", help="motor, dob, setpoint or residual")
     ap.add_argument("--iterations", type=int, default=20, help="training iterations")
     ap.add_argument("--env-runners", type=int, default=None, help="EnvRunner actors (default: hyperparams)")
     ap.add_argument("--envs-per-env-runner", type=int, default=None, help="envs in each EnvRunner's batch")

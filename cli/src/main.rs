@@ -59,7 +59,7 @@ enum Command {
         /// Task id: Reach-v1, PickPlace-v1, Track-v1, Trajectory-v0 (or quadmanip/…).
         #[arg(long)]
         task: String,
-        /// Action mode: motor, dob, setpoint (default: dob for --policy dob, setpoint for
+        /// Action mode: motor, dob, setpoint, residual (default: dob for --policy dob, setpoint for
         /// fmrlc).
         #[arg(long)]
         action_mode: Option<String>,

@@ -78,7 +78,13 @@ fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
         h.f64s(b.rewards());
         h.bools(b.terminated());
         h.bools(b.truncated());
-        h.f64s(&b.reward_term_rows());
+        // The terms recorded before `precision` (the ninth, 0 at the default weights) was added.
+        let terms = b.reward_term_rows();
+        let n = quadmanip_core::env::N_REWARD_TERMS;
+        for row in terms.chunks(n) {
+            assert_eq!(row[n - 1].to_bits(), 0.0f64.to_bits());
+            h.f64s(&row[..n - 1]);
+        }
         h.f64s(&b.episode_stat_rows());
         h.f32s(b.reference_actions());
         h.f32s(b.final_observations());

@@ -32,7 +32,9 @@ fn spaces_and_names_are_consistent() {
             let s = b.spec();
             assert_eq!(s.obs_names.len(), s.obs_dim);
             assert_eq!(s.action_names.len(), s.act_dim);
-            assert_eq!(s.act_dim, if task == TaskKind::PickPlace { 7 } else { 6 });
+            // The gripper is an action but in `residual` mode (where the reference closes it).
+            let gripper = task == TaskKind::PickPlace && mode != ActionMode::Residual;
+            assert_eq!(s.act_dim, if gripper { 7 } else { 6 });
             assert_eq!(b.observations().len(), 2 * s.obs_dim);
             assert!(b.observations().iter().all(|v| v.is_finite()));
             for (k, v) in b.observations().iter().enumerate() {
@@ -79,7 +81,15 @@ fn reward_terms_sum_exactly_to_the_reward() {
             let t = info.reward_terms;
             // Summed left to right in the documented order, as a user would add the info's
             // terms, not with the env's own code.
-            let sum = t.pos + t.ori + t.effort + t.smooth + t.alive + t.success + t.crash + t.grasp;
+            let sum = t.pos
+                + t.ori
+                + t.effort
+                + t.smooth
+                + t.alive
+                + t.success
+                + t.crash
+                + t.grasp
+                + t.precision;
             assert_eq!(sum.to_bits(), info.reward.to_bits());
             assert_eq!(b.rewards()[i].to_bits(), info.reward.to_bits());
             // The terms are what the docs say they are (default weights 1 and 0.2).

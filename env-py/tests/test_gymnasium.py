@@ -12,7 +12,7 @@ import quadmanip
 from quadmanip import errors
 
 TASKS = ["quadmanip/Reach-v1", "quadmanip/PickPlace-v1", "quadmanip/Track-v1", "quadmanip/Trajectory-v0"]
-MODES = ["motor", "dob", "setpoint"]
+MODES = ["motor", "dob", "setpoint", "residual"]
 
 
 def test_ids_are_registered():
@@ -47,7 +47,17 @@ def test_single_env_reward_terms_sum_and_info():
     for _ in range(50):
         obs, r, term, trunc, info = env.step(info["reference_action"])
         assert sum(info["reward_terms"].values()) == pytest.approx(r, abs=0.0, rel=1e-15)
-        assert set(info["reward_terms"]) == {"pos", "ori", "effort", "smooth", "alive", "success", "crash", "grasp"}
+        assert set(info["reward_terms"]) == {
+            "pos",
+            "ori",
+            "effort",
+            "smooth",
+            "alive",
+            "success",
+            "crash",
+            "grasp",
+            "precision",
+        }
     assert len(env.unwrapped.obs_names) == obs.shape[0]
 
 

@@ -349,6 +349,34 @@ impl DobController {
         zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
         dt: f64,
     ) -> DobOutput {
+        let qdd = self.outer(q_meas, zeta_ref, dt);
+        self.inner_loops(model, q_meas, &qdd, dt)
+    }
+
+    /// [`DobController::step`] with `residual` added to the outer PD's q̈_des before the
+    /// inner loops (the `residual` action mode).
+    pub fn step_residual(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
+        residual: &[f64; 6],
+        dt: f64,
+    ) -> DobOutput {
+        let mut qdd = self.outer(q_meas, zeta_ref, dt);
+        for (q, r) in qdd.iter_mut().zip(residual) {
+            *q += r;
+        }
+        self.inner_loops(model, q_meas, &qdd, dt)
+    }
+
+    /// The velocity estimates' update and the outer PD of eq. (20).
+    fn outer(
+        &mut self,
+        q_meas: &[f64; 8],
+        zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
+        dt: f64,
+    ) -> [f64; 6] {
         let zeta = self.measured_zeta(q_meas);
         let mut qdd = [0.0; 6];
         for k in 0..6 {
@@ -361,7 +389,7 @@ impl DobController {
                 zeta_ref.2[k],
             );
         }
-        self.inner_loops(model, q_meas, &qdd, dt)
+        qdd
     }
 
     /// One call from externally given ζ desired accelerations (the `dob` action mode).

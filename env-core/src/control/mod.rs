@@ -124,6 +124,24 @@ impl Controller {
         }
     }
 
+    /// One call tracking `(ζ_ref, ζ̇_ref, ζ̈_ref)` with `residual` added to the DOB's ζ
+    /// desired accelerations ([`DobController::step_residual`]). FMRLC has no q̈_des to
+    /// correct and returns zero inputs here; validation rejects such configurations.
+    #[inline]
+    pub fn step_residual(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
+        residual: &[f64; 6],
+        dt: f64,
+    ) -> DobOutput {
+        match self {
+            Controller::Dob(c) => c.step_residual(model, q_meas, zeta_ref, residual, dt),
+            Controller::Fmrlc(_) => DobOutput::default(),
+        }
+    }
+
     /// One call from given ζ desired accelerations (the DOB inner loop). FMRLC tracks
     /// references only and returns zero inputs here; environment configurations that would
     /// ask it are rejected by validation.

@@ -3,7 +3,7 @@
 // Index loops mirror the per-component formulas of the action and observation layouts.
 #![allow(clippy::needless_range_loop)]
 
-use super::Env;
+use super::{Env, MotorCenter};
 use crate::dynamics::Inputs;
 
 impl Env {
@@ -41,12 +41,44 @@ impl Env {
     pub(super) fn decode_motor(&self, a: &[f64]) -> Inputs {
         let r = &self.data.model.config.rotors;
         let tl = self.data.model.config.joints.torque_limit;
-        Inputs {
-            rotor: std::array::from_fn(|i| {
+        let rotor = match self.shared.config.actions.motor_center {
+            MotorCenter::Range => std::array::from_fn(|i| {
                 r.thrust_min + 0.5 * (a[i] + 1.0) * (r.thrust_max - r.thrust_min)
             }),
+            MotorCenter::Hover => {
+                // The plant saturates each rotor to its range.
+                let (hover, half) = self.hover_and_half();
+                std::array::from_fn(|i| hover + a[i] * half)
+            }
+        };
+        Inputs {
+            rotor,
             joint: [a[4] * tl, a[5] * tl],
         }
+    }
+
+    /// The rotor actions of thrusts `t` (the inverse of [`Env::decode_motor`]).
+    pub(super) fn encode_rotors(&self, t: &[f64; 4]) -> [f64; 4] {
+        let r = &self.data.model.config.rotors;
+        match self.shared.config.actions.motor_center {
+            MotorCenter::Range => std::array::from_fn(|i| {
+                2.0 * (t[i] - r.thrust_min) / (r.thrust_max - r.thrust_min) - 1.0
+            }),
+            MotorCenter::Hover => {
+                let (hover, half) = self.hover_and_half();
+                std::array::from_fn(|i| (t[i] - hover) / half)
+            }
+        }
+    }
+
+    /// `MotorCenter::Hover`: the nominal hover thrust per rotor and the thrust per unit action.
+    fn hover_and_half(&self) -> (f64, f64) {
+        let r = &self.data.model.config.rotors;
+        let m = &self.shared.model;
+        (
+            m.total_mass(0.0) * m.config.gravity / 4.0,
+            0.5 * (r.thrust_max - r.thrust_min),
+        )
     }
 
     /// The command that reaches the plant now: `cmd` itself, or with an input delay the one

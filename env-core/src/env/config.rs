@@ -19,17 +19,27 @@ pub enum ActionMode {
     Dob,
     /// ζ set points for the full DOB controller.
     Setpoint,
+    /// A bounded correction to the DOB's ζ desired accelerations (eq. 20's output) while the
+    /// full DOB tracks the task's reference set points at the physics rate, as in `setpoint`
+    /// mode driven by the reference action: a zero action is the paper's controller.
+    Residual,
 }
 
 impl ActionMode {
     /// All modes.
-    pub const ALL: [ActionMode; 3] = [ActionMode::Motor, ActionMode::Dob, ActionMode::Setpoint];
+    pub const ALL: [ActionMode; 4] = [
+        ActionMode::Motor,
+        ActionMode::Dob,
+        ActionMode::Setpoint,
+        ActionMode::Residual,
+    ];
     /// Lower-case name.
     pub fn name(&self) -> &'static str {
         match self {
             ActionMode::Motor => "motor",
             ActionMode::Dob => "dob",
             ActionMode::Setpoint => "setpoint",
+            ActionMode::Residual => "residual",
         }
     }
 }
@@ -41,9 +51,10 @@ impl std::str::FromStr for ActionMode {
             "motor" => Ok(ActionMode::Motor),
             "dob" => Ok(ActionMode::Dob),
             "setpoint" => Ok(ActionMode::Setpoint),
+            "residual" => Ok(ActionMode::Residual),
             other => Err(Error::input(
                 "action_mode",
-                format!("unknown action mode `{other}` (known: motor, dob, setpoint)"),
+                format!("unknown action mode `{other}` (known: motor, dob, setpoint, residual)"),
             )),
         }
     }
@@ -153,6 +164,16 @@ pub struct RewardWeights {
     pub crash: f64,
     /// `grasp = grasp` on the step the object is grasped (`PickPlace-v1`).
     pub grasp: f64,
+    /// `precision = precision·mean_k (exp(−‖Δp‖/s_p,k) + exp(−angle/s_o,k))/2` every step,
+    /// with `[s_p,k, s_o,k]` the pairs of `precision_scale`: a bounded reward in
+    /// `[0, precision]` that grows fastest near the goal, where the linear `pos` and `ori`
+    /// terms hardly change; a coarse and a fine pair reach far and still pay for the last
+    /// millimetres. With `pos = ori = 0` every step's reward is about non-negative, so a
+    /// failure loses the reward it would have kept collecting and the failure cost needs no
+    /// `n_left` term. Default 0 (off).
+    pub precision: f64,
+    /// The `[s_p (m), s_o (rad)]` pairs of the `precision` term (1 to 4).
+    pub precision_scale: Vec<[f64; 2]>,
 }
 
 impl Default for RewardWeights {
@@ -166,6 +187,8 @@ impl Default for RewardWeights {
             success: 10.0,
             crash: 10.0,
             grasp: 2.0,
+            precision: 0.0,
+            precision_scale: vec![[0.05, 0.15]],
         }
     }
 }
@@ -204,6 +227,25 @@ pub struct ActionScaling {
     /// `setpoint` mode: duration of the quintic to a new set point (s); default: the task's
     /// reference move time.
     pub setpoint_move_time: Option<f64>,
+    /// `motor` mode: what a zero rotor action means, see [`MotorCenter`].
+    pub motor_center: MotorCenter,
+    /// `residual` mode: the correction added to the DOB's q̈_des per unit action,
+    /// `[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]` (m/s², rad/s²).
+    pub residual_scale: [f64; 6],
+}
+
+/// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MotorCenter {
+    /// `thrust_min + (a + 1)/2·(thrust_max − thrust_min)`: `a = 0` is mid-range (the default).
+    #[default]
+    Range,
+    /// `hover + a·(thrust_max − thrust_min)/2`, saturated to the rotor's range: `a = 0` is a
+    /// quarter of the nominal plant's weight on each rotor (arm included, no payload), so an
+    /// untrained policy's mean action hovers instead of climbing at 3.5 m/s² (learners'
+    /// habit: "Learning to Fly in Seconds" centres the actions on hover).
+    Hover,
 }
 
 impl Default for ActionScaling {
@@ -211,6 +253,8 @@ impl Default for ActionScaling {
         Self {
             acc_scale: [5.0, 5.0, 5.0, 5.0, 100.0, 100.0],
             setpoint_move_time: None,
+            motor_center: MotorCenter::Range,
+            residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
         }
     }
 }
@@ -288,7 +332,7 @@ pub struct EnvConfig {
     /// DOB gains of the inner loop (`dob`, `setpoint`).
     pub gains: DobGains,
     /// The controller that tracks the agent's set points in `setpoint` mode: `dob` (default)
-    /// or `fmrlc`. The `dob` and `motor` modes always use the DOB.
+    /// or `fmrlc`. The other modes always use the DOB.
     pub controller: ControllerKind,
     /// FMRLC parameters (used when `controller` is `fmrlc`).
     pub fmrlc: FmrlcGains,
@@ -314,6 +358,20 @@ pub struct EnvConfig {
     pub trajectory: TrajectoryConfig,
     /// Training (`train`, default) or held-out evaluation (`eval`) episodes.
     pub seed_stream: SeedStream,
+    /// Optional observation entries for learners.
+    pub observation: ObservationConfig,
+}
+
+/// Optional observation entries (none by default, so the default spaces do not change).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationConfig {
+    /// `[s_p (m), s_a (rad)]`: appends, after the previous action, `tanh(e/s)` of the 12
+    /// goal errors ([`FINE_ERROR_ENTRIES`](super::FINE_ERROR_ENTRIES): `dx_goal … dz_goal`,
+    /// `rx_err … rz_err`, `dX_goal_q … dtheta2_goal_q`; `s_p` on lengths, `s_a` on angles) as
+    /// `fine_<name>`: the last centimetres at full resolution, where the raw errors (and a
+    /// running normalisation of them) are nearly zero.
+    pub fine_error_scale: Option<[f64; 2]>,
 }
 
 impl EnvConfig {
@@ -346,6 +404,7 @@ impl EnvConfig {
             track: TrackConfig::default(),
             trajectory: TrajectoryConfig::default(),
             seed_stream: SeedStream::Train,
+            observation: ObservationConfig::default(),
         };
         cfg.episode_seconds = task.episode_seconds(&cfg);
         cfg
@@ -563,9 +622,21 @@ impl EnvConfig {
             ("reward.success", w.success),
             ("reward.crash", w.crash),
             ("reward.grasp", w.grasp),
+            ("reward.precision", w.precision),
         ] {
             if !v.is_finite() {
                 return Err(Error::config(name, "must be finite"));
+            }
+        }
+        if !(1..=4).contains(&w.precision_scale.len()) {
+            return Err(Error::config(
+                "reward.precision_scale",
+                "needs 1 to 4 [position m, orientation rad] pairs",
+            ));
+        }
+        for (k, pair) in w.precision_scale.iter().enumerate() {
+            for (j, v) in pair.iter().enumerate() {
+                pos(&format!("reward.precision_scale[{k}][{j}]"), *v)?;
             }
         }
         let l = &self.limits;
@@ -583,6 +654,9 @@ impl EnvConfig {
         for (k, v) in self.actions.acc_scale.iter().enumerate() {
             pos(&format!("actions.acc_scale[{k}]"), *v)?;
         }
+        for (k, v) in self.actions.residual_scale.iter().enumerate() {
+            pos(&format!("actions.residual_scale[{k}]"), *v)?;
+        }
         if let Some(t) = self.actions.setpoint_move_time {
             if !(t.is_finite() && t >= 0.0) {
                 return Err(Error::config("actions.setpoint_move_time", "must be >= 0"));
@@ -598,6 +672,16 @@ impl EnvConfig {
             return Err(Error::config("reach.hold_time", "must be >= 0"));
         }
         pos("reach.reference_move_time", rc.reference_move_time)?;
+        if let Some(s) = self.observation.fine_error_scale {
+            pos("observation.fine_error_scale[0]", s[0])?;
+            pos("observation.fine_error_scale[1]", s[1])?;
+        }
+        if !(0.0..=1.0).contains(&rc.start_at_goal) {
+            return Err(Error::config(
+                "reach.start_at_goal",
+                "must be a probability in [0, 1]",
+            ));
+        }
         let pc = &self.pick_place;
         pc.object.validate("pick_place.object", &model)?;
         pc.place.validate("pick_place.place", &model)?;

@@ -18,8 +18,9 @@
 //! to it, payload flag, time left and the previous action — see [`OBS_BASE_NAMES`].
 //!
 //! # Reward
-//! `pos + ori + effort + smooth + alive + success + crash + grasp` ([`REWARD_TERMS`]), each
-//! reported in the step info; their sum in that order is the reward, exactly.
+//! `pos + ori + effort + smooth + alive + success + crash + grasp + precision`
+//! ([`REWARD_TERMS`]), each reported in the step info; their sum in that order is the reward,
+//! exactly.
 //!
 //! # Termination and truncation
 //! Terminated: success (if configured), crash (body below `min_height`), tilt above
@@ -48,11 +49,12 @@ mod termination;
 
 pub use config::{
     ActionMode, ActionScaling, EnvConfig, Limits, MAX_ACT, MAX_INPUT_DELAY_S, MAX_LATENCY,
-    NoiseSettings, Randomization, ReferenceConfig, RewardWeights, SeedStream,
+    MotorCenter, NoiseSettings, ObservationConfig, Randomization, ReferenceConfig, RewardWeights,
+    SeedStream,
 };
 pub use reference::ReferenceCost;
 pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
-pub use spec::{EnvSpec, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry};
+pub use spec::{EnvSpec, FINE_ERROR_ENTRIES, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry};
 pub use stats::EpisodeStats;
 pub use termination::Termination;
 
@@ -129,18 +131,31 @@ impl EnvShared {
     pub fn new(config: EnvConfig) -> Result<Arc<Self>> {
         config.validate()?;
         let model = Arc::new(Model::new(config.plant.clone())?);
-        let act_dim = 6 + usize::from(config.task.has_gripper());
+        // In `residual` mode the gripper follows the reference, as the DOB's does.
+        let gripper = config.task.has_gripper() && config.action_mode != ActionMode::Residual;
+        let act_dim = 6 + usize::from(gripper);
         let action_names: Vec<String> = match config.action_mode {
             ActionMode::Motor => ["F1", "F2", "F3", "F4", "tau1", "tau2"],
             ActionMode::Dob => ["ddX", "ddY", "ddZ", "ddpsi", "ddtheta1", "ddtheta2"],
             ActionMode::Setpoint => ["X", "Y", "Z", "psi", "theta1", "theta2"],
+            ActionMode::Residual => [
+                "res_ddX",
+                "res_ddY",
+                "res_ddZ",
+                "res_ddpsi",
+                "res_ddtheta1",
+                "res_ddtheta2",
+            ],
         }
         .iter()
         .map(|s| s.to_string())
-        .chain(config.task.has_gripper().then(|| "gripper".to_string()))
+        .chain(gripper.then(|| "gripper".to_string()))
         .collect();
         let mut obs_names: Vec<String> = OBS_BASE_NAMES.iter().map(|s| s.to_string()).collect();
         obs_names.extend(action_names.iter().map(|a| format!("prev_{a}")));
+        if config.observation.fine_error_scale.is_some() {
+            obs_names.extend(FINE_ERROR_ENTRIES.iter().map(|(n, _)| format!("fine_{n}")));
+        }
         let (obs_low, obs_high) = observation_bounds(&config, act_dim);
         let dt = 1.0 / config.physics_hz;
         let substeps = config.substeps();
@@ -539,8 +554,22 @@ impl Env {
         let model = sh.model.clone();
         let motor = self.decode_motor(&applied);
         let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
-        if cfg.action_mode == ActionMode::Setpoint {
-            let sp = self.decode_setpoint(&applied);
+        let residual: [f64; 6] =
+            std::array::from_fn(|k| applied[k] * cfg.actions.residual_scale[k]);
+        // `residual` mode sets the reference's set point exactly as a `setpoint`-mode agent
+        // acting with the reference action (clipped, in f32) would.
+        let set_by = match cfg.action_mode {
+            ActionMode::Setpoint => Some(applied),
+            ActionMode::Residual => {
+                let sp = self.reference_setpoint_action();
+                Some(std::array::from_fn(|k| {
+                    sp.get(k).map_or(0.0, |v| as_action(*v))
+                }))
+            }
+            _ => None,
+        };
+        if let Some(set_by) = set_by {
+            let sp = self.decode_setpoint(&set_by);
             if sp != self.data.setpoint {
                 let t = self.time();
                 self.data.inner = ZetaTrajectory::from_state(
@@ -552,7 +581,12 @@ impl Env {
                 self.data.setpoint = sp;
             }
         }
-        let gripper_closed = cfg.task.has_gripper() && applied[6] > 0.0;
+        let gripper_closed = cfg.task.has_gripper()
+            && if cfg.action_mode == ActionMode::Residual {
+                as_action(self.data.ref_action[6]) > 0.0
+            } else {
+                applied[6] > 0.0
+            };
 
         let r = &cfg.randomization;
         let wind_on = r.wind_speed[1] > 0.0 || r.wind_gust_std > 0.0;
@@ -575,6 +609,13 @@ impl Env {
                     self.data
                         .ctrl
                         .step(&model, &self.data.q_meas, &self.data.inner.eval(t), dt)
+                        .inputs
+                }
+                ActionMode::Residual => {
+                    let r = self.data.inner.eval(t);
+                    self.data
+                        .ctrl
+                        .step_residual(&model, &self.data.q_meas, &r, &residual, dt)
                         .inputs
                 }
             };
@@ -716,6 +757,14 @@ impl Env {
         terms.effort = -w.effort * eff * inv;
         terms.smooth = -w.smooth * smooth * inv;
         terms.alive = w.alive;
+        if w.precision != 0.0 {
+            let k = w
+                .precision_scale
+                .iter()
+                .map(|[sp, so]| 0.5 * ((-pos_err / sp).exp() + (-ori_err / so).exp()))
+                .sum::<f64>();
+            terms.precision = w.precision * k / w.precision_scale.len() as f64;
+        }
         let reward = terms.sum();
         self.data.acc.ret += reward;
         self.data.prev_action = a;
@@ -805,6 +854,15 @@ impl Env {
             time_left: 1.0 - self.data.steps as f64 / sh.spec.max_steps as f64,
             goal_zeta: self.goal_zeta(),
         };
-        spec::write_observation(&m, &self.data.prev_action, obs);
+        spec::write_observation(&m, &self.data.prev_action[..sh.spec.act_dim], obs);
+        if let Some(scale) = sh.config.observation.fine_error_scale {
+            let (head, tail) = obs.split_at_mut(OBS_BASE + sh.spec.act_dim);
+            spec::write_fine_errors(scale, head, tail);
+        }
     }
+}
+
+/// An action component as an agent hands it over: clipped to `[−1, 1]`, rounded to f32.
+fn as_action(v: f64) -> f64 {
+    f64::from(v.clamp(-1.0, 1.0) as f32)
 }

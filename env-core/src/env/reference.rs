@@ -75,7 +75,7 @@ impl Env {
                 })),
                 sh.substeps,
             ),
-            ActionMode::Setpoint => {
+            ActionMode::Setpoint | ActionMode::Residual => {
                 let inner = self.data.inner;
                 (
                     median_ns(Box::new(|| {
@@ -127,11 +127,8 @@ impl Env {
                     sh.spec.control_dt,
                 );
                 self.data.v_obs = self.data.ctrl.velocity_estimates();
-                let r = &self.data.model.config.rotors;
-                for i in 0..4 {
-                    a[i] = 2.0 * (o.inputs.rotor[i] - r.thrust_min) / (r.thrust_max - r.thrust_min)
-                        - 1.0;
-                }
+                let rotor = self.encode_rotors(&o.inputs.rotor);
+                a[..4].copy_from_slice(&rotor);
                 let tl = self.data.model.config.joints.torque_limit;
                 a[4] = o.inputs.joint[0] / tl;
                 a[5] = o.inputs.joint[1] / tl;
@@ -155,22 +152,30 @@ impl Env {
                 }
             }
             ActionMode::Setpoint => {
-                let (c, h) = self.setpoint_box();
-                // A moving goal is led by the re-planning lag of the set-point quintics.
-                let mut goal = match self.data.task.moving_reference(t + sh.setpoint_lead) {
-                    Some(r) => r.0,
-                    None => self.data.planner.end(),
-                };
-                goal[3] = crate::kinematics::wrap_angle(goal[3]);
-                for k in 0..6 {
-                    a[k] = (goal[k] - c[k]) / h[k];
-                }
+                a[..6].copy_from_slice(&self.reference_setpoint_action());
             }
+            // The DOB alone: no correction.
+            ActionMode::Residual => {}
         }
         if cfg.task.has_gripper() {
             a[6] = self.data.task.reference_gripper();
         }
         self.data.ref_action = a;
+    }
+
+    /// The `setpoint`-mode reference action at the current step boundary: the IK of the
+    /// goal (a moving goal's reference led by the re-planning lag of the set-point quintics)
+    /// in the set-point box, unclipped.
+    pub(super) fn reference_setpoint_action(&self) -> [f64; 6] {
+        let sh = &self.shared;
+        let t = self.time();
+        let (c, h) = self.setpoint_box();
+        let mut goal = match self.data.task.moving_reference(t + sh.setpoint_lead) {
+            Some(r) => r.0,
+            None => self.data.planner.end(),
+        };
+        goal[3] = crate::kinematics::wrap_angle(goal[3]);
+        std::array::from_fn(|k| (goal[k] - c[k]) / h[k])
     }
 
     /// The task's reference gripper decision from the measured end-effector pose, updated

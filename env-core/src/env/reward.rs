@@ -3,11 +3,19 @@
 
 /// Names of the reward terms, in summation order.
 pub const REWARD_TERMS: [&str; N_REWARD_TERMS] = [
-    "pos", "ori", "effort", "smooth", "alive", "success", "crash", "grasp",
+    "pos",
+    "ori",
+    "effort",
+    "smooth",
+    "alive",
+    "success",
+    "crash",
+    "grasp",
+    "precision",
 ];
 
 /// Number of reward terms.
-pub const N_REWARD_TERMS: usize = 8;
+pub const N_REWARD_TERMS: usize = 9;
 
 /// The reward terms of one step (weights in [`RewardWeights`](super::RewardWeights)).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -28,6 +36,8 @@ pub struct RewardTerms {
     pub crash: f64,
     /// `grasp` on the step the object is grasped.
     pub grasp: f64,
+    /// `precision·(exp(−‖Δp‖/s_p) + exp(−angle/s_o))/2`.
+    pub precision: f64,
 }
 
 impl RewardTerms {
@@ -42,6 +52,7 @@ impl RewardTerms {
             self.success,
             self.crash,
             self.grasp,
+            self.precision,
         ]
     }
 
@@ -66,6 +77,7 @@ mod tests {
             success: 6.0,
             crash: 7.0,
             grasp: 8.0,
+            precision: 9.0,
         };
         let a = t.to_array();
         for (k, name) in REWARD_TERMS.iter().enumerate() {
@@ -78,10 +90,11 @@ mod tests {
                 "success" => t.success,
                 "crash" => t.crash,
                 "grasp" => t.grasp,
+                "precision" => t.precision,
                 other => panic!("unnamed term {other}"),
             };
             assert_eq!(a[k], by_name, "{name}");
         }
-        assert_eq!(t.sum(), 36.0);
+        assert_eq!(t.sum(), 45.0);
     }
 }

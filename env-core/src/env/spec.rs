@@ -299,6 +299,64 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
 /// Length of [`OBS_LAYOUT`].
 pub const OBS_BASE: usize = 46;
 
+/// The goal errors of `observation.fine_error_scale`, in their order: name, and whether it
+/// is a length (else an angle).
+pub const FINE_ERROR_ENTRIES: [(&str, bool); 12] = [
+    ("dx_goal", true),
+    ("dy_goal", true),
+    ("dz_goal", true),
+    ("rx_err", false),
+    ("ry_err", false),
+    ("rz_err", false),
+    ("dX_goal_q", true),
+    ("dY_goal_q", true),
+    ("dZ_goal_q", true),
+    ("dpsi_goal_q", false),
+    ("dtheta1_goal_q", false),
+    ("dtheta2_goal_q", false),
+];
+
+/// Index in [`OBS_LAYOUT`] of every [`FINE_ERROR_ENTRIES`] entry.
+const FINE_ERROR_INDEX: [usize; 12] = {
+    let mut idx = [0; 12];
+    let mut k = 0;
+    while k < 12 {
+        let name = FINE_ERROR_ENTRIES[k].0.as_bytes();
+        let mut j = 0;
+        loop {
+            let other = OBS_LAYOUT[j].name.as_bytes();
+            if other.len() == name.len() {
+                let mut same = true;
+                let mut c = 0;
+                while c < name.len() {
+                    same &= other[c] == name[c];
+                    c += 1;
+                }
+                if same {
+                    break;
+                }
+            }
+            j += 1;
+        }
+        idx[k] = j;
+        k += 1;
+    }
+    idx
+};
+
+/// Writes the `fine_*` entries from the observation's own goal errors (`obs[..OBS_BASE]`)
+/// into `out`.
+pub(super) fn write_fine_errors(scale: [f64; 2], obs: &[f32], out: &mut [f32]) {
+    for ((dst, &j), (_, length)) in out
+        .iter_mut()
+        .zip(&FINE_ERROR_INDEX)
+        .zip(&FINE_ERROR_ENTRIES)
+    {
+        let s = if *length { scale[0] } else { scale[1] };
+        *dst = (f64::from(obs[j]) / s).tanh() as f32;
+    }
+}
+
 /// Names of the observation entries before the previous action (from [`OBS_LAYOUT`]).
 pub const OBS_BASE_NAMES: [&str; OBS_BASE] = {
     let mut names = [""; OBS_BASE];
@@ -366,7 +424,12 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             (lo as f32, hi as f32)
         })
         .unzip();
-    low.extend(std::iter::repeat_n(-1.0, act_dim));
-    high.extend(std::iter::repeat_n(1.0, act_dim));
+    let extra = act_dim
+        + cfg
+            .observation
+            .fine_error_scale
+            .map_or(0, |_| FINE_ERROR_ENTRIES.len());
+    low.extend(std::iter::repeat_n(-1.0, extra));
+    high.extend(std::iter::repeat_n(1.0, extra));
     (low, high)
 }

@@ -31,6 +31,11 @@ pub struct ReachConfig {
     pub terminate_on_success: bool,
     /// Duration of the reference planner's quintic to the goal (s).
     pub reference_move_time: f64,
+    /// Probability that an episode starts at rest at the goal (its IK: body position, yaw
+    /// and joint angles, level) instead of the random hover — a training distribution for
+    /// learners, who then see holding the goal from the start ("Learning to Fly in Seconds"
+    /// starts 10 % of episodes there). Default 0.
+    pub start_at_goal: f64,
 }
 
 impl Default for ReachConfig {
@@ -47,6 +52,7 @@ impl Default for ReachConfig {
             hold_time: 0.5,
             terminate_on_success: true,
             reference_move_time: 3.0,
+            start_at_goal: 0.0,
         }
     }
 }
@@ -71,8 +77,13 @@ impl Task for Reach {
         cfg.reach.reference_move_time
     }
     fn reset(cfg: &EnvConfig, model: &Arc<Model>, rng: &mut Rng) -> (State, Self) {
-        let (p, x0) = hover_start(cfg, rng);
+        let (p, mut x0) = hover_start(cfg, rng);
         let (goal, goal_zeta) = cfg.reach.goal.sample(model, p, rng);
+        // No draw at the default, so that the default's episodes keep their bits.
+        if cfg.reach.start_at_goal > 0.0 && rng.uniform() < cfg.reach.start_at_goal {
+            let z = goal_zeta;
+            x0 = State::at_rest(nalgebra::Vector3::new(z[0], z[1], z[2]), z[3], [z[4], z[5]]);
+        }
         (
             x0,
             Self {

@@ -2,7 +2,7 @@
 
 ``QuadmanipEnv`` is a single :class:`gymnasium.Env`; ``QuadmanipVectorEnv`` is the native Rust
 batch as a :class:`gymnasium.vector.VectorEnv`. Both take the task id, ``action_mode``
-(``"motor"``, ``"dob"`` or ``"setpoint"``) and configuration overrides as keyword arguments
+(``"motor"``, ``"dob"``, ``"setpoint"`` or ``"residual"``) and configuration overrides as keyword arguments
 whose names are the fields of the core's ``EnvConfig`` (``episode_seconds=5.0``,
 ``noise={"enabled": True}``, ``reward={"pos": 2.0}``, ...). Unknown or invalid fields raise
 :class:`quadmanip.errors.ConfigError` naming the field.

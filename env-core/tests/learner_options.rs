@@ -1,0 +1,259 @@
+//! The options an env offers learners: the `residual` action mode (a correction on top of the
+//! DOB), hover-centred `motor` actions and the bounded `precision` reward term.
+
+#![allow(clippy::unwrap_used)]
+
+use quadmanip_core::batch::{AutoReset, Batch};
+use quadmanip_core::control::DobGains;
+use quadmanip_core::env::{ActionMode, EnvConfig, MotorCenter};
+use quadmanip_core::rng::Rng;
+use quadmanip_core::task::TaskKind;
+
+fn batch(cfg: EnvConfig, n: usize, seed: u64) -> Batch {
+    Batch::new(cfg, n, seed, AutoReset::NextStep, None).unwrap()
+}
+
+/// A zero residual is the paper's controller: step for step, bit for bit, the `setpoint`
+/// mode driven by its reference action (the `dob` policy of the benchmark), on every task,
+/// with the measurement noise on, across auto-resets.
+#[test]
+fn a_zero_residual_is_the_dob_tracking_the_reference_bit_for_bit() {
+    for task in TaskKind::ALL {
+        let mut sp_cfg = EnvConfig::new(task, ActionMode::Setpoint);
+        sp_cfg.noise.enabled = true;
+        let mut res_cfg = EnvConfig::new(task, ActionMode::Residual);
+        res_cfg.noise.enabled = true;
+        // Short episodes so that the run crosses resets.
+        for c in [&mut sp_cfg, &mut res_cfg] {
+            c.episode_seconds = c.episode_seconds.min(8.0);
+        }
+        let n = 3;
+        let mut sp = batch(sp_cfg, n, 11);
+        let mut res = batch(res_cfg, n, 11);
+        let zeros = vec![0.0f32; n * res.spec().act_dim];
+        let (dsp, dres) = (sp.spec().obs_dim, res.spec().obs_dim);
+        let steps = (8.0 / sp.spec().control_dt) as usize + 60;
+        for k in 0..steps {
+            let a = sp.reference_actions().to_vec();
+            sp.step(&a).unwrap();
+            res.step(&zeros).unwrap();
+            for i in 0..n {
+                // The observations agree but for the previous action (a set point there,
+                // the zero residual here).
+                let base = quadmanip_core::env::OBS_BASE;
+                let o_sp = &sp.observations()[i * dsp..i * dsp + base];
+                let o_res = &res.observations()[i * dres..i * dres + base];
+                let same = o_sp
+                    .iter()
+                    .zip(o_res)
+                    .all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "{task}, env {i}, step {k}: observations differ");
+                let (a, b) = (sp.info(i).unwrap(), res.info(i).unwrap());
+                assert_eq!(a.pos_err.to_bits(), b.pos_err.to_bits(), "{task} {i} {k}");
+                assert_eq!(a.termination, b.termination, "{task} {i} {k}");
+                assert_eq!(a.success, b.success, "{task} {i} {k}");
+            }
+        }
+        assert!(res.reference_actions().iter().all(|v| *v == 0.0));
+    }
+}
+
+/// A constant residual `r` on Z̈ is an acceleration bias the outer PD (eq. 20) must hold
+/// against: at rest its error settles at `e = −r/K_P` (the DOB makes the plant follow
+/// q̈_des = K_P·e + r). The residual reaches the plant with the right sign and size.
+#[test]
+fn a_constant_residual_shifts_the_steady_state_by_r_over_kp() {
+    let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Residual);
+    cfg.reach.terminate_on_success = false;
+    let kp = DobGains::tuned().kp_zeta[2];
+    let mut a = [0.0f32; 6];
+    a[2] = 0.5; // r = 0.5 m/s² (residual_scale 1)
+    let r = 0.5 * cfg.actions.residual_scale[2];
+    let mut with = batch(cfg.clone(), 1, 5);
+    let mut without = batch(cfg, 1, 5);
+    for _ in 0..500 {
+        with.step(&a).unwrap();
+        without.step(&[0.0; 6]).unwrap();
+    }
+    let z = |b: &Batch| b.env(0).unwrap().sim().state().pos_world().z;
+    let shift = z(&with) - z(&without);
+    let expected = r / kp;
+    assert!(
+        (shift - expected).abs() < 0.1 * expected,
+        "Z shift {shift} m, expected r/K_P = {expected} m"
+    );
+}
+
+#[test]
+fn residual_mode_refuses_fmrlc() {
+    let ov = serde_json::json!({"controller": "fmrlc"});
+    let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Residual, &ov)
+        .and_then(|c| c.validate());
+    assert!(e.unwrap_err().to_string().contains("controller"));
+}
+
+/// Hover-centred motor actions: a zero action holds the nominal plant's weight (the body
+/// barely moves in the first 0.2 s, where mid-range thrust climbs at ~3.5 m/s²), and the
+/// motor-mode reference, encoded for either centre, flies the same episode (up to the f32
+/// rounding of its actions).
+#[test]
+fn hover_centred_motor_actions_hover_at_zero_and_keep_the_reference() {
+    let mut hover = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    hover.actions.motor_center = MotorCenter::Hover;
+    let range = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    let climb = |cfg: &EnvConfig| {
+        let mut b = batch(cfg.clone(), 1, 2);
+        let z0 = b.env(0).unwrap().sim().state().pos_world().z;
+        for _ in 0..10 {
+            b.step(&[0.0; 6]).unwrap();
+        }
+        b.env(0).unwrap().sim().state().pos_world().z - z0
+    };
+    let (dz_hover, dz_range) = (climb(&hover), climb(&range));
+    // ½·a·t² at t = 0.2 s: 3.5 m/s² climbs 7 cm.
+    assert!(dz_range > 0.05, "mid-range thrust climbed {dz_range} m");
+    assert!(dz_hover.abs() < 0.01, "hover thrust moved {dz_hover} m");
+
+    hover.reach.terminate_on_success = false;
+    let mut range = range;
+    range.reach.terminate_on_success = false;
+    let mut a = batch(hover, 4, 8);
+    let mut b = batch(range, 4, 8);
+    for _ in 0..300 {
+        let ra = a.reference_actions().to_vec();
+        let rb = b.reference_actions().to_vec();
+        a.step(&ra).unwrap();
+        b.step(&rb).unwrap();
+    }
+    for i in 0..4 {
+        let (ea, eb) = (a.info(i).unwrap().pos_err, b.info(i).unwrap().pos_err);
+        assert!((ea - eb).abs() < 1e-3, "env {i}: {ea} vs {eb}");
+        assert!(
+            a.info(i).unwrap().success,
+            "env {i}: no success with hover-centred actions"
+        );
+    }
+}
+
+/// `precision = w·mean_k (exp(−e_p/s_p,k) + exp(−e_o/s_o,k))/2` of the step's errors, in
+/// [0, w], and the reward still the exact sum of its terms.
+#[test]
+fn the_precision_term_is_its_formula_and_bounded() {
+    let ov = serde_json::json!({
+        "reward": {"pos": 0.0, "ori": 0.0, "precision": 2.0,
+                   "precision_scale": [[0.1, 0.3], [0.01, 0.05]]},
+        "reach": {"terminate_on_success": false}
+    });
+    let cfg = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &ov).unwrap();
+    let mut b = batch(cfg, 4, 1);
+    let mut rng = Rng::new(3, 3);
+    let mut near = 0.0f64;
+    for k in 0..400 {
+        let act: Vec<f32> = if k % 3 == 0 && k < 200 {
+            (0..24).map(|_| rng.uniform_in(-1.0, 1.0) as f32).collect()
+        } else {
+            b.reference_actions().to_vec()
+        };
+        b.step(&act).unwrap();
+        for i in 0..4 {
+            let info = b.info(i).unwrap();
+            let t = info.reward_terms;
+            let (e, o) = (info.pos_err, info.ori_err);
+            let coarse = 0.5 * ((-e / 0.1).exp() + (-o / 0.3).exp());
+            let fine = 0.5 * ((-e / 0.01).exp() + (-o / 0.05).exp());
+            let want = 2.0 * (coarse + fine) / 2.0;
+            assert!((t.precision - want).abs() <= 1e-15 * want.max(1.0));
+            assert!((0.0..=2.0).contains(&t.precision));
+            assert_eq!(t.sum().to_bits(), info.reward.to_bits());
+            assert_eq!(t.pos, 0.0);
+            near = near.max(t.precision);
+        }
+    }
+    // The reference reaches the goals: the term nears its bound.
+    assert!(near > 1.6, "largest precision term {near}");
+    for (bad, field) in [
+        (
+            serde_json::json!([[0.0, 0.3]]),
+            "reward.precision_scale[0][0]",
+        ),
+        (serde_json::json!([]), "reward.precision_scale"),
+        (serde_json::json!([0.1, 0.3]), "reward.precision_scale"),
+    ] {
+        let ov = serde_json::json!({"reward": {"precision_scale": bad}});
+        let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &ov).unwrap_err();
+        assert!(e.to_string().contains(field), "{e}");
+    }
+}
+
+/// `reach.start_at_goal = 1`: every episode starts at rest at the goal's IK, so the
+/// end-effector is on the goal (FK of the IK) and the reference holds it there; at 0.5
+/// about half do.
+#[test]
+fn episodes_can_start_at_the_goal() {
+    let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Setpoint);
+    cfg.reach.start_at_goal = 1.0;
+    let b = batch(cfg.clone(), 16, 4);
+    let names = &b.spec().obs_names;
+    let dx = names.iter().position(|n| n == "dx_goal").unwrap();
+    let d = b.spec().obs_dim;
+    for i in 0..16 {
+        let o = &b.observations()[i * d..(i + 1) * d];
+        let e = (o[dx].powi(2) + o[dx + 1].powi(2) + o[dx + 2].powi(2)).sqrt();
+        assert!(e < 1e-5, "env {i}: starts {e} m from the goal");
+    }
+    cfg.reach.start_at_goal = 0.5;
+    let b = batch(cfg, 200, 4);
+    let at_goal = (0..200)
+        .filter(|i| {
+            let o = &b.observations()[i * d..(i + 1) * d];
+            o[dx].abs() + o[dx + 1].abs() + o[dx + 2].abs() < 1e-4
+        })
+        .count();
+    assert!(
+        (70..=130).contains(&at_goal),
+        "{at_goal} of 200 at the goal"
+    );
+    let bad = serde_json::json!({"reach": {"start_at_goal": 1.5}});
+    let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &bad).unwrap_err();
+    assert!(e.to_string().contains("reach.start_at_goal"), "{e}");
+}
+
+/// `observation.fine_error_scale`: 12 more entries after the previous action, each
+/// `tanh(e/s)` of its goal error, named and bounded; the rest of the observation unchanged.
+#[test]
+fn fine_error_entries_are_tanh_of_the_goal_errors() {
+    use quadmanip_core::env::{FINE_ERROR_ENTRIES, OBS_BASE};
+    let plain = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
+    let mut fine = plain.clone();
+    fine.observation.fine_error_scale = Some([0.02, 0.05]);
+    let mut a = batch(plain, 2, 6);
+    let mut b = batch(fine, 2, 6);
+    let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+    assert_eq!(db, da + 12);
+    assert_eq!(b.spec().obs_names[da], "fine_dx_goal");
+    assert_eq!(b.spec().obs_names[db - 1], "fine_dtheta2_goal_q");
+    assert_eq!(b.spec().obs_low[da..], [-1.0; 12]);
+    for _ in 0..200 {
+        let r = a.reference_actions().to_vec();
+        a.step(&r).unwrap();
+        b.step(&r).unwrap();
+        for i in 0..2 {
+            let oa = &a.observations()[i * da..(i + 1) * da];
+            let ob = &b.observations()[i * db..(i + 1) * db];
+            assert_eq!(oa, &ob[..da]);
+            for (k, (name, length)) in FINE_ERROR_ENTRIES.iter().enumerate() {
+                let j = a.spec().obs_names.iter().position(|n| n == name).unwrap();
+                assert!(j < OBS_BASE);
+                let s = if *length { 0.02 } else { 0.05 };
+                let want = (f64::from(oa[j]) / s).tanh() as f32;
+                assert_eq!(ob[da + k].to_bits(), want.to_bits(), "{name}");
+            }
+        }
+    }
+    let bad = serde_json::json!({"observation": {"fine_error_scale": [0.0, 1.0]}});
+    let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &bad).unwrap_err();
+    assert!(
+        e.to_string().contains("observation.fine_error_scale[0]"),
+        "{e}"
+    );
+}
