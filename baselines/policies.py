@@ -51,6 +51,8 @@ class Policy:
         self.task = task
         self.model: Any = None
         self.vecnorm_path: Path | None = None
+        self.vecnorm_live: Any = None
+        self.run_dir: Path | None = None
         self.env_cfg: dict[str, Any] = dict(default_cfg)
         self.algo = "analytic"
         if spec in ("dob", "fmrlc") or spec.startswith(("dob:", "fmrlc:")):
@@ -104,6 +106,28 @@ class Policy:
                 raise UsageError(f"--policy: {spec!r} was trained with VecNormalize but {vn} is missing")
             self.vecnorm_path = vn
         self.label = f"{self.algo} ({self.mode}) {run_dir.name}" + (f" @{ck.group(1)}" if ck else "")
+        self.run_dir = run_dir
+
+    @classmethod
+    def live(cls, task: str, mode: str, env_cfg: dict[str, Any], model: Any, vecnorm: Any, label: str) -> Policy:
+        """A policy being trained: ``model`` acting through a frozen copy of the training
+        ``VecNormalize`` statistics (``vecnorm``, or None) in the training env configuration."""
+        p = cls.__new__(cls)
+        p.spec, p.task, p.mode, p.label, p.algo, p.kind = label, task, mode, label, "live", "learned"
+        p.model, p.vecnorm_path, p.vecnorm_live, p.run_dir = model, None, vecnorm, None
+        p.env_cfg = copy.deepcopy(env_cfg)
+        return p
+
+    def train_minutes(self) -> float | None:
+        """The training wall time of a learned policy's run (``train_summary.json``), minutes."""
+        f = self.run_dir / "train_summary.json" if self.run_dir is not None else None
+        if f is None or not f.is_file():
+            return None
+        try:
+            wall = json.loads(f.read_text()).get("wall_seconds")
+        except json.JSONDecodeError:
+            return None
+        return float(wall) / 60.0 if isinstance(wall, (int, float)) else None
 
     def make_env(self, episodes: int, seed: int, overrides: dict[str, Any] | None = None):
         """An SB3 VecEnv of ``episodes`` envs on the held-out stream, with ``overrides`` merged
@@ -119,6 +143,13 @@ class Policy:
             venv = VecNormalize.load(str(self.vecnorm_path), venv)
             venv.training = False
             venv.norm_reward = False
+        elif self.vecnorm_live is not None:
+            from stable_baselines3.common.vec_env import VecNormalize
+
+            live = self.vecnorm_live
+            venv = VecNormalize(venv, training=False, norm_obs=True, norm_reward=False, clip_obs=live.clip_obs)
+            venv.obs_rms = copy.deepcopy(live.obs_rms)
+            venv.epsilon = live.epsilon
         return venv
 
     def act(self, venv: Any, obs: np.ndarray) -> np.ndarray:

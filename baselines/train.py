@@ -9,6 +9,8 @@ package versions), ``checkpoints/`` every ``--checkpoint-every`` steps, TensorBo
 ``tb/`` and ``train_summary.json`` (steps, wall time, throughput). ``--resume`` continues the
 run in ``--out`` from its latest model or checkpoint up to ``--timesteps`` in total.
 ``--time-budget-min`` stops cleanly (and saves) when the wall-clock budget is used up.
+``learning_curve.csv`` and ``learning_curve.png`` hold the policy's held-out success and
+steady-state error every ``--eval-every`` env steps (``baselines/curve.py``).
 
 The shipped PPO recipe (``hyperparams.toml``) is a DAgger warm start (``bc.py``), a critic
 warm-up, then PPO with the kickstarting teacher term (``kickstart.py``); a hyperparameter
@@ -55,10 +57,25 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--token", default=None, help="bearer token for --remote (default: $QUADMANIP_TOKEN)")
     ap.add_argument("--out", required=True, type=Path, help="run directory, e.g. runs/NAME")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--variant",
+        default=None,
+        help='another shipped recipe for the task and mode (hyperparams [algo."Task".mode.variants.NAME])',
+    )
     ap.add_argument("--hyperparams", type=Path, default=HYPERPARAMS, help="TOML file of hyperparameters")
     ap.add_argument("--checkpoint-every", type=int, default=250_000, help="env steps between checkpoints")
     ap.add_argument("--resume", action="store_true", help="continue the run in --out")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--eval-every",
+        type=int,
+        default=250_000,
+        help="env steps between learning-curve points on held-out episodes (0: none); see baselines/curve.py",
+    )
+    ap.add_argument("--eval-episodes", type=int, default=50, help="held-out episodes per learning-curve point")
+    ap.add_argument(
+        "--eval-seed", type=int, default=1, help="seed of the learning curve's held-out episodes (benchmark: 0)"
+    )
     ap.add_argument("--set", default="{}", help="env configuration overrides as a JSON object")
     ap.add_argument(
         "--torch-threads",
@@ -113,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     task = task_name(args.task)
     mode = action_mode(args.action_mode)
-    hp = load_hyperparams(args.algo, task, mode, args.hyperparams)
+    hp = load_hyperparams(args.algo, task, mode, args.hyperparams, variant=args.variant)
     cli_env = json_object("--set", args.set)
     hp_envs, hp_steps = hp.pop("num_envs", 16), hp.pop("timesteps", 1_000_000)
     num_envs = int(args.num_envs if args.num_envs is not None else hp_envs)
@@ -132,6 +149,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--timesteps: must be >= 1, got {timesteps}")
     if args.checkpoint_every < 1:
         raise UsageError(f"--checkpoint-every: must be >= 1, got {args.checkpoint_every}")
+    if args.eval_every < 0:
+        raise UsageError(f"--eval-every: must be >= 0 (0: no learning curve), got {args.eval_every}")
+    if not 1 <= args.eval_episodes <= 10_000:
+        raise UsageError(f"--eval-episodes: must be in 1..=10000, got {args.eval_episodes}")
+    if args.eval_seed < 0:
+        raise UsageError(f"--eval-seed: must be >= 0, got {args.eval_seed}")
     out: Path = args.out
     resume_from = None
     if args.resume:
@@ -198,6 +221,7 @@ def run(args: argparse.Namespace) -> int:
         "num_envs": num_envs,
         "timesteps": timesteps,
         "seed": args.seed,
+        "variant": args.variant,
         "normalize": normalize,
         "remote": args.remote,
         "env_config": env_cfg,
@@ -268,6 +292,11 @@ def run(args: argparse.Namespace) -> int:
                 return True
             return (time.monotonic() - t0) < 60.0 * args.time_budget_min
 
+    curve = None
+    if args.eval_every > 0:
+        from .curve import LearningCurve
+
+        curve = LearningCurve(out, task, mode, env_cfg, args.eval_every, args.eval_episodes, args.eval_seed, t0=t0)
     callbacks = CallbackList(
         [
             CheckpointCallback(
@@ -277,6 +306,7 @@ def run(args: argparse.Namespace) -> int:
                 save_vecnormalize=normalize,
             ),
             TimeBudget(),
+            *([curve] if curve is not None else []),
         ]
     )
     remaining = max(0, timesteps - model.num_timesteps)
@@ -289,6 +319,8 @@ def run(args: argparse.Namespace) -> int:
             reset_num_timesteps=resume_from is None and bc_summary is None,
             tb_log_name=f"{args.algo}",
         )
+    if curve is not None:
+        curve.final()
     wall = time.monotonic() - t0
     model.save(str(out / "model.zip"))
     if normalize:
