@@ -33,6 +33,7 @@ import argparse
 import json
 import math
 import platform
+import re
 import shlex
 import sys
 import time
@@ -235,6 +236,80 @@ def transient_table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def recipe_of(spec: str) -> str | None:
+    """The recipe a learned policy's run directory belongs to: ``models/reach-motor-seed2`` →
+    ``reach-motor`` (its training seeds are ``NAME``, ``NAME-seed1``, …); None for the analytic
+    controllers."""
+    if spec in ("dob", "fmrlc") or spec.startswith(("dob:", "fmrlc:")):
+        return None
+    p = Path(spec)
+    run = p.parent if p.suffix == ".zip" else p
+    if run.name == "checkpoints":  # runs/NAME/checkpoints/model_<N>_steps.zip
+        run = run.parent
+    return re.sub(r"-seed\d+$", "", run.name)
+
+
+def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per recipe (learned policies grouped by :func:`recipe_of`, in order of appearance):
+    the seeds' mean and worst success and steady-state error, and their training wall time."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in report["policies"]:
+        name = recipe_of(r["spec"])
+        if name is not None:
+            groups.setdefault(name, []).append(r)
+    out = []
+    for name, rows in groups.items():
+        succ = [r["success_rate"] for r in rows]
+        err = [r["steady_pos_err_mm_mean"] for r in rows]
+        minutes = [r["train_minutes"] for r in rows if r.get("train_minutes") is not None]
+        out.append(
+            {
+                "recipe": name,
+                "action_mode": rows[0]["action_mode"],
+                "seeds": len(rows),
+                "success_mean": float(np.mean(succ)),
+                "success_worst": float(np.min(succ)),
+                "steady_pos_err_mm_mean": float(np.mean(err)),
+                "steady_pos_err_mm_worst": float(np.max(err)),
+                "train_minutes_mean": float(np.mean(minutes)) if minutes else None,
+                "train_minutes_max": float(np.max(minutes)) if minutes else None,
+            }
+        )
+    return out
+
+
+def recipe_table(report: dict[str, Any]) -> str:
+    rows = recipes(report)
+    if not rows:
+        return ""
+    head = [
+        "recipe",
+        "mode",
+        "seeds",
+        "success mean (worst)",
+        "steady pos. error mean (worst), mm",
+        "training time mean (max), min",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        t = r["train_minutes_mean"]
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    f"`{r['recipe']}`",
+                    r["action_mode"],
+                    str(r["seeds"]),
+                    f"{100 * r['success_mean']:.0f} % ({100 * r['success_worst']:.0f} %)",
+                    f"{r['steady_pos_err_mm_mean']:.2f} ({r['steady_pos_err_mm_worst']:.2f})",
+                    "–" if t is None else f"{t:.1f} ({r['train_minutes_max']:.1f})",
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)
+
+
 def markdown(report: dict[str, Any]) -> str:
     p = report["protocol"]
     out = [
@@ -251,6 +326,8 @@ def markdown(report: dict[str, Any]) -> str:
         main_table(report),
         "",
     ]
+    if recipe_table(report):
+        out += ["Training seeds grouped by recipe:", "", recipe_table(report), ""]
     for r in report["policies"]:
         out.append(
             f"- `{r['policy']}`: {r['action_mode']} mode; outcomes {r['outcomes']}; compute = {r['compute_note']}"
@@ -435,6 +512,7 @@ def run(args: argparse.Namespace) -> int:
             row: dict[str, Any] = {"policy": p.label, "spec": p.spec, "action_mode": p.mode, "episodes": episodes}
             row.update(metrics.summarize(per_ep, reps))
             row.update(compute_cost(p, r))
+            row["train_minutes"] = p.train_minutes()
             outcomes: dict[str, int] = {}
             for o in r.outcomes:
                 outcomes[o] = outcomes.get(o, 0) + 1
@@ -496,6 +574,8 @@ def run(args: argparse.Namespace) -> int:
         plots(report, {"time": time_curves, "transient": transient_curves}, args.out)
     if args.readme is not None:
         block = [main_table(report)]
+        if recipe_table(report):
+            block += ["", recipe_table(report)]
         if report["transient"]:
             block += ["", transient_table(report)]
         if report["sweeps"]:

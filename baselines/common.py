@@ -14,7 +14,7 @@ import quadmanip
 
 HYPERPARAMS = Path(__file__).with_name("hyperparams.toml")
 ALGOS = ("ppo", "sac")
-ACTION_MODES = ("motor", "dob", "setpoint")
+ACTION_MODES = ("motor", "dob", "setpoint", "residual")
 
 
 class UsageError(Exception):
@@ -62,11 +62,17 @@ def action_mode(mode: str) -> str:
 
 
 def load_hyperparams(
-    algo: str, task: str, mode: str, path: Path = HYPERPARAMS, known: tuple[str, ...] = ALGOS
+    algo: str,
+    task: str,
+    mode: str,
+    path: Path = HYPERPARAMS,
+    known: tuple[str, ...] = ALGOS,
+    variant: str | None = None,
 ) -> dict[str, Any]:
     """Hyperparameters for ``algo`` (one of ``known``) on ``task`` in ``mode``: the
-    ``[algo.default]`` table, then ``[algo."Task"]``, then ``[algo."Task".mode]`` (later tables
-    override earlier ones)."""
+    ``[algo.default]`` table, then ``[algo."Task"]``, then ``[algo."Task".mode]``, then with
+    ``variant`` the ``[algo."Task".mode.variants.NAME]`` table (later tables override earlier
+    ones; a variant is another recipe for the same task and mode)."""
     if algo not in known:
         raise UsageError(f"--algo: unknown algorithm {algo!r} (known: {', '.join(known)})")
     try:
@@ -83,7 +89,16 @@ def load_hyperparams(
     mode_t = task_t.get(mode, {})
     if not isinstance(mode_t, dict):
         raise UsageError(f'--hyperparams: [{algo}."{task}".{mode}] must be a table')
-    out.update(mode_t)
+    variants = mode_t.get("variants", {})
+    out.update({k: v for k, v in mode_t.items() if k != "variants"})
+    if variant is not None:
+        if not isinstance(variants, dict) or not isinstance(variants.get(variant), dict):
+            names = sorted(variants) if isinstance(variants, dict) else []
+            raise UsageError(
+                f"--variant: no recipe {variant!r} for {algo} on {task} in {mode} mode "
+                f"(known: {', '.join(names) or 'none'})"
+            )
+        out.update(variants[variant])
     return out
 
 

@@ -66,7 +66,8 @@ def test_a_corrupt_model_is_a_clear_error(tmp_path):
 
 
 def small_hyperparams(tmp_path: Path) -> Path:
-    """The shipped Reach-v1 recipe (DAgger warm start, shaping, PPO) at a size for tests."""
+    """The shipped Reach-v1 recipes (``--variant imitation``: DAgger warm start, shaping, PPO
+    with the teacher term) at a size for tests."""
     f = tmp_path / "hp.toml"
     f.write_text(
         (ROOT / "baselines" / "hyperparams.toml")
@@ -87,6 +88,8 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     common = [
         "--task",
         "quadmanip/Reach-v1",
+        "--variant",
+        "imitation",
         "--num-envs",
         "4",
         "--checkpoint-every",
@@ -151,6 +154,41 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
     assert (ev / "evaluation.png").stat().st_size > 10_000
 
 
+def test_the_learning_curve_is_the_benchmarks_measure_on_held_out_episodes(tmp_path):
+    out = tmp_path / "run"
+    hp = tmp_path / "plain.toml"
+    hp.write_text("[ppo.default]\nn_steps = 128\nbatch_size = 256\nn_epochs = 1\n")
+    args = ["--num-envs", "4", "--no-progress", "--hyperparams", str(hp), "--out", str(out)]
+    r = cli("train", *args, "--timesteps", "2048", "--eval-every", "1024", "--eval-episodes", "4")
+    assert r.returncode == 0, r.stderr
+    lines = (out / "learning_curve.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [dict(zip(header, line.split(","), strict=True)) for line in lines[1:]]
+    # A point every 1024 steps (PPO collects 512 per rollout here), the last at the end.
+    assert [int(x["env_steps"]) for x in rows] == [1024, 2048]
+    assert all(0.0 <= float(x["success_rate"]) <= 1.0 for x in rows)
+    assert float(rows[0]["wall_s"]) < float(rows[1]["wall_s"])
+    assert (out / "learning_curve.png").stat().st_size > 10_000
+    # The last point is what baselines.evaluate measures of the saved model on the same
+    # held-out episodes (--eval-seed default 1), to the digit.
+    r = cli("evaluate", "--policy", str(out), "--episodes", "4", "--seed", "1", "--json")
+    assert r.returncode == 0, r.stderr
+    ev = json.loads(r.stdout)["results"][0]
+    assert float(rows[-1]["success_rate"]) == ev["success_rate"]
+    assert f"{ev['steady_pos_err_mm_mean']:.6g}" == rows[-1]["steady_pos_err_mm_mean"]
+    # A resumed run continues the curve; --eval-every 0 writes none.
+    r = cli("train", *args, "--timesteps", "3072", "--eval-every", "1024", "--eval-episodes", "4", "--resume")
+    assert r.returncode == 0, r.stderr
+    steps = [int(line.split(",")[0]) for line in (out / "learning_curve.csv").read_text().splitlines()[1:]]
+    assert steps == [1024, 2048, 3072]
+    other = tmp_path / "none"
+    r = cli("train", *args[:-1], str(other), "--timesteps", "512", "--eval-every", "0")
+    assert r.returncode == 0, r.stderr
+    assert not (other / "learning_curve.csv").exists()
+    r = cli("train", *args[:-1], str(tmp_path / "x"), "--eval-every", "-1")
+    assert r.returncode == 2 and "--eval-every: must be >= 0" in r.stderr
+
+
 def test_training_over_grpc(tmp_path, server):
     out = tmp_path / "remote"
     r = cli(
@@ -199,11 +237,16 @@ def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
         "[ppo.default]\nn_steps = 64\ngamma = 0.9\nenv = { reward = { ori = 1.0 } }\n"
         '[ppo."Reach-v1"]\ngamma = 0.95\nshaping = { weight = 2.0 }\n'
         '[ppo."Reach-v1".motor]\nn_steps = 128\n'
+        '[ppo."Reach-v1".motor.variants.fast]\nn_steps = 32\nbc = { rounds = 1 }\n'
     )
     dob = load_hyperparams("ppo", "Reach-v1", "dob", f)
     motor = load_hyperparams("ppo", "Reach-v1", "motor", f)
     assert dob == {"n_steps": 64, "gamma": 0.95, "env": {"reward": {"ori": 1.0}}, "shaping": {"weight": 2.0}}
-    assert motor["n_steps"] == 128 and motor["gamma"] == 0.95
+    assert motor["n_steps"] == 128 and motor["gamma"] == 0.95 and "variants" not in motor
+    fast = load_hyperparams("ppo", "Reach-v1", "motor", f, variant="fast")
+    assert fast == {**motor, "n_steps": 32, "bc": {"rounds": 1}}
+    with pytest.raises(UsageError, match="--variant: no recipe 'slow' for ppo on Reach-v1 in motor mode .known: fast"):
+        load_hyperparams("ppo", "Reach-v1", "motor", f, variant="slow")
     assert load_hyperparams("ppo", "Track-v1", "dob", f)["gamma"] == 0.9
     f.write_text("[ppo.default\n")
     with pytest.raises(UsageError, match="not valid TOML"):
@@ -211,7 +254,7 @@ def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
     # The shipped file parses for every algorithm, task and mode.
     for algo in ("ppo", "sac"):
         for task in ("Reach-v1", "PickPlace-v1", "Track-v1"):
-            for mode in ("motor", "dob", "setpoint"):
+            for mode in ("motor", "dob", "setpoint", "residual"):
                 assert load_hyperparams(algo, task, mode)
 
 

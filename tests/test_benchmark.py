@@ -203,3 +203,30 @@ def test_steady_state_and_settling_are_read_from_the_whole_horizon():
     assert s["success_rate"] == pytest.approx(1 / 3) and s["settled_episodes"] == 1
     lo, hi = s["success_rate_ci"]
     assert 0.0 <= lo < 1 / 3 < hi <= 1.0
+
+
+def test_training_seeds_are_grouped_by_recipe_with_mean_and_worst():
+    from baselines.benchmark import recipe_of, recipe_table, recipes
+
+    def row(spec, mode, s, e, t):
+        return {"spec": spec, "action_mode": mode, "success_rate": s, "steady_pos_err_mm_mean": e, "train_minutes": t}
+
+    rep = {
+        "policies": [
+            row("models/reach-motor", "motor", 0.9, 4.0, 20.0),
+            row("dob", "setpoint", 1.0, 1.8, None),
+            row("models/reach-motor-seed1", "motor", 0.8, 6.0, 30.0),
+            row("runs/other/model.zip", "dob", 0.5, 9.0, None),
+            row("models/reach-motor-seed2/", "motor", 1.0, 5.0, 25.0),
+        ]
+    }
+    assert recipe_of("dob:motor") is None and recipe_of("runs/x-seed12/checkpoints/model_5_steps.zip") == "x"
+    got = recipes(rep)
+    assert [g["recipe"] for g in got] == ["reach-motor", "other"]
+    m = got[0]
+    assert m["seeds"] == 3 and m["success_worst"] == 0.8 and m["steady_pos_err_mm_worst"] == 6.0
+    assert m["success_mean"] == pytest.approx(0.9) and m["train_minutes_max"] == 30.0
+    assert got[1]["train_minutes_mean"] is None
+    table = recipe_table(rep)
+    assert "| `reach-motor` | motor | 3 | 90 % (80 %) | 5.00 (6.00) | 25.0 (30.0) |" in table
+    assert "| `other` | dob | 1 | 50 % (50 %) | 9.00 (9.00) | – |" in table
