@@ -27,7 +27,7 @@ build: toolchain
 	$(CARGO) build --release --bin quadmanip
 
 # The main job (README): the paper's DOB-vs-FMRLC reproduction, an SB3 PPO policy trained on
-# Reach-v1 (dob mode) with the shipped hyperparameters (a DAgger warm start on the DOB's
+# Reach-v1 (dob mode) with the imitation recipe (--variant imitation: a DAgger warm start on the DOB's
 # reference action, then PPO with the kickstarting teacher term; about 7 min, at most
 # DEMO_MINUTES), and the benchmark of what it trained against the DOB and FMRLC on held-out
 # episodes. Everything lands under $(RESULTS)/.
@@ -43,7 +43,7 @@ demo: build python
 	@echo
 	@echo "== 3. training on Reach-v1 (dob mode), shipped hyperparameters, at most $(DEMO_MINUTES) min =="
 	rm -rf $(RESULTS)/runs/reach-ppo-demo
-	$(VPY) -m baselines.train --algo ppo --task Reach-v1 --action-mode dob \
+	$(VPY) -m baselines.train --algo ppo --task Reach-v1 --action-mode dob --variant imitation \
 		--time-budget-min $(DEMO_MINUTES) --out $(RESULTS)/runs/reach-ppo-demo
 	@echo
 	@echo "== 4. the benchmark: learned vs DOB vs FMRLC on held-out episodes =="
@@ -57,6 +57,7 @@ demo: build python
 benchmark: python
 	$(VPY) -m baselines.benchmark --task Reach-v1 --suite standard \
 		--policy models/reach-dob --policy models/reach-dob-seed1 --policy models/reach-dob-seed2 \
+		--policy models/reach-residual --policy models/reach-residual-seed1 --policy models/reach-residual-seed2 \
 		--policy dob --policy dob:dob --policy fmrlc \
 		--out $(RESULTS)/benchmark/reach --readme docs/benchmark.md
 	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 \
