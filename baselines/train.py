@@ -12,9 +12,11 @@ run in ``--out`` from its latest model or checkpoint up to ``--timesteps`` in to
 ``learning_curve.csv`` and ``learning_curve.png`` hold the policy's held-out success and
 steady-state error every ``--eval-every`` env steps (``baselines/curve.py``).
 
-The shipped PPO recipe (``hyperparams.toml``) is a DAgger warm start (``bc.py``), a critic
-warm-up, then PPO with the kickstarting teacher term (``kickstart.py``); a hyperparameter
-table without ``bc`` and ``kickstart`` is plain SB3 PPO.
+``[ppo.default]`` of ``hyperparams.toml`` is plain SB3 PPO from scratch with the env's bounded
+``precision`` reward; ``--variant imitation`` on ``Reach-v1`` in ``dob`` mode is the recipe of
+``models/reach-dob``: a DAgger warm start (``bc.py``), a critic warm-up, then PPO with the
+kickstarting teacher term (``kickstart.py``). The learning curve runs in-process on this
+machine even when training runs on a server (``--remote``).
 """
 
 from __future__ import annotations
