@@ -10,7 +10,9 @@ on-policy, as DAgger's labels are). The first three terms are PPO's as SB3 compu
 last is the kickstarting distillation loss, for a deterministic teacher the squared distance
 of the Gaussian policy's mean to the teacher's action. ``λ(t)`` decays linearly from
 ``kickstart_coef`` to ``kickstart_final`` over the first ``kickstart_anneal`` fraction of
-training and stays there.
+training and stays there. ``kickstart_weights`` (one factor ≥ 0 per action component,
+default none: all 1) weighs the components' squared distances, e.g. to pull a residual's
+altitude and joint channels less than the others.
 
 Why the teacher term (measured, docs/benchmark.md): PPO's advantage estimates near
 the goal are noise at the 2 cm / 5° scale Reach-v1 asks for, so plain PPO updates random-walk
@@ -110,6 +112,7 @@ class KickstartPPO(PPO):
         kickstart_coef: float = 1.0,
         kickstart_final: float | None = None,
         kickstart_anneal: float = 1.0,
+        kickstart_weights: list[float] | None = None,
         **kwargs: Any,
     ) -> None:
         final = kickstart_coef if kickstart_final is None else kickstart_final
@@ -122,8 +125,17 @@ class KickstartPPO(PPO):
         self.kickstart_coef = float(kickstart_coef)
         self.kickstart_final = float(final)
         self.kickstart_anneal = float(kickstart_anneal)
+        self.kickstart_weights = None if kickstart_weights is None else [float(w) for w in kickstart_weights]
+        if self.kickstart_weights is not None and not all(np.isfinite(w) and w >= 0 for w in self.kickstart_weights):
+            raise ValueError(f"kickstart_weights must be finite and >= 0, got {kickstart_weights}")
         kwargs.setdefault("rollout_buffer_class", TeacherRolloutBuffer)
         super().__init__(policy, env, **kwargs)
+        space = self.action_space
+        if self.kickstart_weights is not None and space is not None and len(self.kickstart_weights) != space.shape[0]:
+            raise ValueError(
+                f"kickstart_weights must give one weight per action component "
+                f"({space.shape[0]}), got {len(self.kickstart_weights)}"
+            )
 
     def set_teacher(self, teacher: Callable[[], np.ndarray]) -> None:
         self.rollout_buffer.teacher = teacher
@@ -142,6 +154,7 @@ class KickstartPPO(PPO):
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
         clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
         lam = self.kickstart_weight()
+        weights = None if self.kickstart_weights is None else th.tensor(self.kickstart_weights, dtype=th.float32)
         pg_losses, value_losses, entropy_losses, distill_losses, clip_fractions = [], [], [], [], []
         approx_kl_divs: list[float] = []
         continue_training = True
@@ -164,7 +177,10 @@ class KickstartPPO(PPO):
                     values_pred = batch.old_values + th.clamp(values - batch.old_values, -clip_range_vf, clip_range_vf)
                 value_loss = F.mse_loss(batch.returns, values_pred)
                 entropy_loss = -th.mean(entropy) if entropy is not None else -th.mean(-log_prob)
-                distill = F.mse_loss(dist.distribution.mean, batch.teacher_actions)
+                if weights is None:
+                    distill = F.mse_loss(dist.distribution.mean, batch.teacher_actions)
+                else:
+                    distill = (weights * (dist.distribution.mean - batch.teacher_actions) ** 2).mean()
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss + lam * distill
 
                 pg_losses.append(policy_loss.item())

@@ -111,18 +111,29 @@ def latest_model(out: Path) -> tuple[Path, Path | None] | None:
     return p, vn
 
 
-def make_env(args: argparse.Namespace, task: str, mode: str, num_envs: int, env_cfg: dict[str, Any]):
+def make_env(
+    args: argparse.Namespace, task: str, mode: str, num_envs: int, env_cfg: dict[str, Any], stagger: str | None
+):
     if args.remote:
         from quadmanip.remote import make_sb3_vec_env as remote_vec
 
         token = args.token or os.environ.get("QUADMANIP_TOKEN")
         return remote_vec(
-            args.remote, task, num_envs=num_envs, action_mode=mode, seed=args.seed, token=token, **env_cfg
+            args.remote,
+            task,
+            num_envs=num_envs,
+            action_mode=mode,
+            seed=args.seed,
+            token=token,
+            stagger=stagger,
+            **env_cfg,
         )
     from quadmanip.sb3 import make_vec_env
 
     # One env thread: the batch step is ~1 % of the time, torch uses the cores.
-    return make_vec_env(task, num_envs=num_envs, action_mode=mode, seed=args.seed, threads=1, **env_cfg)
+    return make_vec_env(
+        task, num_envs=num_envs, action_mode=mode, seed=args.seed, threads=1, stagger=stagger, **env_cfg
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
     num_envs = int(args.num_envs if args.num_envs is not None else hp_envs)
     timesteps = int(args.timesteps if args.timesteps is not None else hp_steps)
     normalize = bool(hp.pop("normalize", True))
+    stagger = hp.pop("stagger", None)
     norm_reward = bool(hp.pop("norm_reward", True))
     env_cfg = {**hp.pop("env", {}), **cli_env}
     if env_cfg.get("seed_stream", "train") != "train":
@@ -185,15 +197,15 @@ def run(args: argparse.Namespace) -> int:
     if kickstart is not None:
         if args.algo != "ppo":
             raise UsageError("--hyperparams: the `kickstart` teacher term is implemented for ppo only")
-        if not isinstance(kickstart, dict) or set(kickstart) - {"coef", "final", "anneal"}:
-            raise UsageError(f"--hyperparams: bad `kickstart` table {kickstart!r} (keys: coef, final, anneal)")
+        if not isinstance(kickstart, dict) or set(kickstart) - {"coef", "final", "anneal", "weights"}:
+            raise UsageError(f"--hyperparams: bad `kickstart` table {kickstart!r} (keys: coef, final, anneal, weights)")
         from .kickstart import KickstartPPO
 
         algo_cls = KickstartPPO
     import quadmanip
 
     try:
-        venv = VecMonitor(make_env(args, task, mode, num_envs, env_cfg))
+        venv = VecMonitor(make_env(args, task, mode, num_envs, env_cfg, stagger))
     except quadmanip.QuadmanipError as e:
         where = f"--remote {args.remote}" if args.remote else "--set / hyperparams `env`"
         raise UsageError(f"{where}: {e}") from None
@@ -225,6 +237,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "variant": args.variant,
         "normalize": normalize,
+        "stagger": stagger,
         "remote": args.remote,
         "env_config": env_cfg,
         "hyperparams": hp,

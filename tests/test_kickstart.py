@@ -52,7 +52,7 @@ def test_teacher_labels_belong_to_the_stored_observations():
 
 
 def test_the_teacher_term_pulls_the_mean_onto_the_reference():
-    def mse_after(coef: float) -> float:
+    def mse_after(coef: float, weights: list[float] | None = None) -> np.ndarray:
         venv = short_reach(4)
         model = KickstartPPO(
             "MlpPolicy",
@@ -64,16 +64,22 @@ def test_the_teacher_term_pulls_the_mean_onto_the_reference():
             seed=0,
             device="cpu",
             kickstart_coef=coef,
+            kickstart_weights=weights,
         )
         model.set_teacher(teacher_of(venv))
         model.learn(total_timesteps=128 * 4 * 6)
         rb = model.rollout_buffer
         with th.no_grad():
             mean = model.policy.get_distribution(th.as_tensor(rb.observations)).distribution.mean.numpy()
-        return float(np.mean((mean - rb.teacher_actions) ** 2))
+        return np.mean((mean - rb.teacher_actions) ** 2, axis=0)  # per action component
 
-    with_teacher, without = mse_after(10.0), mse_after(0.0)
+    with_teacher, without = mse_after(10.0).mean(), mse_after(0.0).mean()
     assert with_teacher < 0.25 * without, (with_teacher, without)
+    # Per-component weights: the pulled components follow the teacher, a weight-0 one is free.
+    weighted = mse_after(10.0, [1.0, 1.0, 0.0, 1.0, 1.0, 1.0])
+    free = mse_after(0.0)
+    assert weighted[2] > 4 * weighted[[0, 1, 3, 4, 5]].max(), weighted
+    assert weighted[[0, 1, 3, 4, 5]].mean() < 0.25 * free[[0, 1, 3, 4, 5]].mean(), (weighted, free)
 
 
 def test_the_teacher_is_found_under_wrappers_and_bad_weights_are_named():
@@ -85,3 +91,7 @@ def test_the_teacher_is_found_under_wrappers_and_bad_weights_are_named():
         KickstartPPO("MlpPolicy", venv, kickstart_coef=float("nan"), device="cpu")
     with pytest.raises(ValueError, match="kickstart_anneal"):
         KickstartPPO("MlpPolicy", venv, kickstart_anneal=0.0, device="cpu")
+    with pytest.raises(ValueError, match="kickstart_weights must be finite"):
+        KickstartPPO("MlpPolicy", venv, kickstart_weights=[1, 1, -1, 1, 1, 1], device="cpu")
+    with pytest.raises(ValueError, match=r"one weight per action component \(6\), got 2"):
+        KickstartPPO("MlpPolicy", venv, kickstart_weights=[1, 1], device="cpu")

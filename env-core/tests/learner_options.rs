@@ -114,25 +114,78 @@ fn hover_centred_motor_actions_hover_at_zero_and_keep_the_reference() {
     assert!(dz_range > 0.05, "mid-range thrust climbed {dz_range} m");
     assert!(dz_hover.abs() < 0.01, "hover thrust moved {dz_hover} m");
 
-    hover.reach.terminate_on_success = false;
-    let mut range = range;
-    range.reach.terminate_on_success = false;
-    let mut a = batch(hover, 4, 8);
-    let mut b = batch(range, 4, 8);
+    flies_the_reference_like_rotor_actions(hover);
+}
+
+/// The `motor` reference encoded in `cfg`'s action coordinates flies the episodes of the
+/// default rotor coordinates (to the f32 rounding of its actions) and succeeds.
+fn flies_the_reference_like_rotor_actions(mut cfg: EnvConfig) {
+    let mut rotors = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    rotors.reach.terminate_on_success = false;
+    cfg.reach.terminate_on_success = false;
+    let (mut a, mut b) = (batch(cfg, 4, 8), batch(rotors, 4, 8));
     for _ in 0..300 {
-        let ra = a.reference_actions().to_vec();
-        let rb = b.reference_actions().to_vec();
+        let (ra, rb) = (
+            a.reference_actions().to_vec(),
+            b.reference_actions().to_vec(),
+        );
         a.step(&ra).unwrap();
         b.step(&rb).unwrap();
     }
     for i in 0..4 {
         let (ea, eb) = (a.info(i).unwrap().pos_err, b.info(i).unwrap().pos_err);
         assert!((ea - eb).abs() < 1e-3, "env {i}: {ea} vs {eb}");
-        assert!(
-            a.info(i).unwrap().success,
-            "env {i}: no success with hover-centred actions"
-        );
+        assert!(a.info(i).unwrap().success, "env {i}: no success");
     }
+}
+
+/// Wrench-coordinate motor actions are the plus-layout rotor map's inverse: the rotor
+/// thrusts a step commands give back the action's collective thrust (about hover) and body
+/// torques exactly; a zero action hovers; the reference, encoded in wrench coordinates, flies
+/// the same episode as in rotor coordinates.
+#[test]
+fn wrench_motor_actions_are_the_rotor_maps_inverse_and_keep_the_reference() {
+    let s = [4.0, 0.5, 0.5, 0.1];
+    let mut wrench = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    wrench.actions.motor_wrench_scale = Some(s);
+    let mut b = batch(wrench.clone(), 1, 2);
+    let z0 = b.env(0).unwrap().sim().state().pos_world().z;
+    for _ in 0..10 {
+        b.step(&[0.0; 6]).unwrap();
+    }
+    let dz = b.env(0).unwrap().sim().state().pos_world().z - z0;
+    assert!(dz.abs() < 0.01, "a zero wrench action moved {dz} m");
+
+    let a: [f32; 6] = [0.125, 0.25, -0.375, 0.5, 0.0, 0.0];
+    b.step(&a).unwrap();
+    let sim = b.env(0).unwrap().sim();
+    let m = sim.model();
+    let (r, f) = (&m.config.rotors, sim.rotor_thrust());
+    let hover = m.total_mass(0.0) * m.config.gravity / 4.0;
+    let got = [
+        f.iter().sum::<f64>() - 4.0 * hover,
+        r.arm_length * (f[1] - f[3]),
+        r.arm_length * (f[2] - f[0]),
+        r.yaw_moment_coeff * (-f[0] + f[1] - f[2] + f[3]),
+    ];
+    for k in 0..4 {
+        let want = f64::from(a[k]) * s[k];
+        assert!((got[k] - want).abs() < 1e-12, "component {k}: {got:?}");
+    }
+
+    flies_the_reference_like_rotor_actions(wrench);
+    let mut bad = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    bad.actions.motor_wrench_scale = Some([4.0, 0.0, 0.5, 0.1]);
+    let err = Batch::new(bad, 1, 0, AutoReset::NextStep, None).unwrap_err();
+    assert!(
+        err.to_string().contains("actions.motor_wrench_scale[1]"),
+        "{err}"
+    );
+    let mut both = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    both.actions.motor_wrench_scale = Some(s);
+    both.actions.motor_center = MotorCenter::Hover;
+    let err = Batch::new(both, 1, 0, AutoReset::NextStep, None).unwrap_err();
+    assert!(err.to_string().contains("actions.motor_center"), "{err}");
 }
 
 /// `precision = w·mean_k (exp(−e_p/s_p,k) + exp(−e_o/s_o,k))/2` of the step's errors, in

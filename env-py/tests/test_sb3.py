@@ -29,6 +29,32 @@ def test_same_step_reset_with_terminal_observation_and_time_limit():
         assert info["episode_stats"]["length"] == 10
 
 
+@pytest.mark.parametrize("stagger", ["reference", "zero"])
+def test_stagger_spreads_the_episode_phases_deterministically(stagger):
+    def make():
+        return make_vec_env(
+            "Reach-v1", num_envs=5, action_mode="dob", seed=3, stagger=stagger, episode_seconds=1.0,
+            reach={"terminate_on_success": False},
+        )  # fmt: skip
+
+    venv = make()
+    tl = venv.get_attr("obs_names")[0].index("time_left")
+    obs = venv.reset()
+    elapsed = 40 - np.arange(5) * 10  # env i reset after floor(i * 50 / 5) of the 40 steps
+    np.testing.assert_allclose(obs[:, tl], 1.0 - elapsed / 50, atol=1e-6)
+    assert np.array_equal(obs.view(np.uint32), make().reset().view(np.uint32))  # bits, for a seed
+    ends = np.full(5, -1)
+    for t in range(1, 51):
+        act = venv.reference_actions() if stagger == "reference" else np.zeros((5, 6), np.float32)
+        _, _, dones, infos = venv.step(act)
+        for i in np.flatnonzero(dones & (ends < 0)):
+            assert infos[i]["TimeLimit.truncated"] is True
+            ends[i] = t
+    np.testing.assert_array_equal(ends, 50 - elapsed)  # each env's episode runs out in turn
+    with pytest.raises(quadmanip.errors.ConfigError, match="unknown stagger 'all'"):
+        make_vec_env("Reach-v1", num_envs=2, stagger="all")
+
+
 def test_termination_is_not_time_limit():
     venv = make_vec_env("quadmanip/Reach-v1", num_envs=1, action_mode="motor")
     venv.reset()

@@ -3,7 +3,10 @@
 // Index loops mirror the per-component formulas of the action and observation layouts.
 #![allow(clippy::needless_range_loop)]
 
+use nalgebra::Vector3;
+
 use super::{Env, MotorCenter};
+use crate::control::mix;
 use crate::dynamics::Inputs;
 
 impl Env {
@@ -41,6 +44,13 @@ impl Env {
     pub(super) fn decode_motor(&self, a: &[f64]) -> Inputs {
         let r = &self.data.model.config.rotors;
         let tl = self.data.model.config.joints.torque_limit;
+        let joint = [a[4] * tl, a[5] * tl];
+        if let Some(s) = self.shared.config.actions.motor_wrench_scale {
+            let (hover, _) = self.hover_and_half();
+            let torque = Vector3::new(a[1] * s[1], a[2] * s[2], a[3] * s[3]);
+            let rotor = mix(&self.shared.model, 4.0 * hover + a[0] * s[0], &torque).rotor;
+            return Inputs { rotor, joint };
+        }
         let rotor = match self.shared.config.actions.motor_center {
             MotorCenter::Range => std::array::from_fn(|i| {
                 r.thrust_min + 0.5 * (a[i] + 1.0) * (r.thrust_max - r.thrust_min)
@@ -51,14 +61,24 @@ impl Env {
                 std::array::from_fn(|i| hover + a[i] * half)
             }
         };
-        Inputs {
-            rotor,
-            joint: [a[4] * tl, a[5] * tl],
-        }
+        Inputs { rotor, joint }
     }
 
-    /// The rotor actions of thrusts `t` (the inverse of [`Env::decode_motor`]).
+    /// The rotor actions of thrusts `t` (the inverse of [`Env::decode_motor`] where the
+    /// thrusts are inside the rotors' range).
     pub(super) fn encode_rotors(&self, t: &[f64; 4]) -> [f64; 4] {
+        if let Some(s) = self.shared.config.actions.motor_wrench_scale {
+            // The plus-layout rotor map (SPEC §2), of which the mixer is the inverse.
+            let g = &self.shared.model.config.rotors;
+            let (hover, _) = self.hover_and_half();
+            let (d, c) = (g.arm_length, g.yaw_moment_coeff);
+            return [
+                (t.iter().sum::<f64>() - 4.0 * hover) / s[0],
+                d * (t[1] - t[3]) / s[1],
+                d * (t[2] - t[0]) / s[2],
+                c * (-t[0] + t[1] - t[2] + t[3]) / s[3],
+            ];
+        }
         let r = &self.data.model.config.rotors;
         match self.shared.config.actions.motor_center {
             MotorCenter::Range => std::array::from_fn(|i| {

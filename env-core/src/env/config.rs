@@ -229,6 +229,14 @@ pub struct ActionScaling {
     pub setpoint_move_time: Option<f64>,
     /// `motor` mode: what a zero rotor action means, see [`MotorCenter`].
     pub motor_center: MotorCenter,
+    /// `motor` mode: when set, the four rotor actions are a collective thrust and the three
+    /// body torques about hover instead of `F1..F4` — `T = T_hover + a0·s0` (N), `n_b = (a1·s1,
+    /// a2·s2, a3·s3)` (N·m) — distributed over the rotors by the plus-layout inverse of the
+    /// [mixer](crate::control::mixer) (its saturation priorities: roll/pitch, collective, yaw)
+    /// on the nominal geometry. A fixed linear map with no feedback: the learner still commands
+    /// the rotors, in the coordinates whose exploration noise does not tumble the body. Replaces
+    /// `motor_center`.
+    pub motor_wrench_scale: Option<[f64; 4]>,
     /// `residual` mode: the correction added to the DOB's q̈_des per unit action,
     /// `[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]` (m/s², rad/s²).
     pub residual_scale: [f64; 6],
@@ -254,6 +262,7 @@ impl Default for ActionScaling {
             acc_scale: [5.0, 5.0, 5.0, 5.0, 100.0, 100.0],
             setpoint_move_time: None,
             motor_center: MotorCenter::Range,
+            motor_wrench_scale: None,
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
         }
     }
@@ -656,6 +665,17 @@ impl EnvConfig {
         }
         for (k, v) in self.actions.residual_scale.iter().enumerate() {
             pos(&format!("actions.residual_scale[{k}]"), *v)?;
+        }
+        if let Some(s) = self.actions.motor_wrench_scale {
+            for (k, v) in s.iter().enumerate() {
+                pos(&format!("actions.motor_wrench_scale[{k}]"), *v)?;
+            }
+            if self.actions.motor_center != MotorCenter::Range {
+                return Err(Error::config(
+                    "actions.motor_center",
+                    "has no meaning with `actions.motor_wrench_scale` (wrench actions are centred on hover)",
+                ));
+            }
         }
         if let Some(t) = self.actions.setpoint_move_time {
             if !(t.is_finite() && t >= 0.0) {

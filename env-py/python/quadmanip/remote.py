@@ -571,10 +571,12 @@ def make_sb3_vec_env(
     root_certificates: bytes | None = None,
     timeout: float | None = 60.0,
     reconnect: bool = False,
+    stagger: str | None = None,
     **config: Any,
 ) -> QuadmanipSB3VecEnv:
     """A remote batch as an SB3 ``VecEnv`` (same-step reset, like :func:`quadmanip.sb3.make_vec_env`);
-    ``timeout`` and ``reconnect`` as :func:`make_vec` takes them."""
+    ``timeout`` and ``reconnect`` as :func:`make_vec` takes them, ``stagger`` as
+    :class:`quadmanip.sb3.QuadmanipSB3VecEnv`."""
     backend = RemoteBatch(
         address,
         _task_id(env_id),
@@ -591,7 +593,13 @@ def make_sb3_vec_env(
     from .sb3 import QuadmanipSB3VecEnv
 
     return QuadmanipSB3VecEnv(
-        task=env_id, num_envs=num_envs, action_mode=action_mode, seed=seed, render_mode=render_mode, _backend=backend
+        task=env_id,
+        num_envs=num_envs,
+        action_mode=action_mode,
+        seed=seed,
+        render_mode=render_mode,
+        stagger=stagger,
+        _backend=backend,
     )
 
 

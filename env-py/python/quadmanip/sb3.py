@@ -4,6 +4,16 @@ SB3's same-step reset semantics: when an env's episode ends, ``step_wait`` retur
 observation of its next episode, and the last one in ``infos[i]["terminal_observation"]``;
 ``infos[i]["TimeLimit.truncated"]`` is true when it ended by the time limit only. Works under
 ``VecNormalize`` and ``VecMonitor``.
+
+``stagger`` spreads the envs over the phases of an episode at every ``reset()``. Without it
+every env of a batch starts together and, where episodes run their full horizon, stays in
+step: on a task with a fixed schedule (``Track-v1``: the pick at 15 s, the release at 55 s) a
+PPO rollout of 256 steps then holds the pick for all envs or for none, and the updates between
+the events see none of it. With ``stagger="reference"`` (or ``"zero"``) ``reset()`` flies
+the batch for up to one horizon with the env's reference action (or the zero action, for a
+learner that must never see the DOB act) and resets env ``i`` after ``⌊i·H/N⌋`` of those
+steps: env ``i`` then starts learning ``⌊(N−1)·H/N⌋ − ⌊i·H/N⌋`` steps into an episode, the
+last env at its start. Deterministic for a seed, like everything else.
 """
 
 from __future__ import annotations
@@ -33,9 +43,13 @@ class QuadmanipSB3VecEnv(Snapshots, VecEnv):
         render_width: int = 480,
         render_height: int = 360,
         threads: int | None = None,
+        stagger: str | None = None,
         _backend: Any = None,
         **config: Any,
     ) -> None:
+        if stagger not in STAGGER:
+            raise errors.ConfigError(f"unknown stagger {stagger!r} (known: {', '.join(map(repr, STAGGER))})")
+        self._stagger = stagger
         if render_mode is not None and render_mode != "rgb_array":
             raise errors.ConfigError(f"unknown render_mode {render_mode!r} (known: rgb_array)")
         if _backend is not None:
@@ -69,9 +83,27 @@ class QuadmanipSB3VecEnv(Snapshots, VecEnv):
         seed = _checks.seed("seed", seed)
         self._next_seed = None
         self._out = self._native.reset(seed=seed)
+        if self._stagger is not None:
+            self._out = self._staggered()
         self._reset_seeds()
         self._reset_options()
         return self._out["obs"]
+
+    def _staggered(self) -> Any:
+        """Flies the just-reset batch so that env ``i`` is ``⌊(N−1)·H/N⌋ − ⌊i·H/N⌋`` steps into
+        an episode (module docstring); returns the outputs of the last step or reset."""
+        n, horizon = self.num_envs, int(self._spec["max_steps"])
+        starts = (np.arange(n, dtype=np.int64) * horizon) // n
+        zero = np.zeros((n, int(self._spec["act_dim"])), dtype=np.float32)
+        out = self._out
+        last = int(starts[-1])
+        for t in range(last + 1):
+            if t > 0 and (mask := starts == t).any():
+                out = self._native.reset(seed=None, mask=mask)
+            if t < last:
+                act = out["reference_action"] if self._stagger == "reference" else zero
+                out = self._native.step(np.ascontiguousarray(act, dtype=np.float32))
+        return out
 
     def _after_restore(self) -> None:
         self._next_seed = None
@@ -150,6 +182,9 @@ class QuadmanipSB3VecEnv(Snapshots, VecEnv):
     def last_outputs(self) -> dict[str, np.ndarray]:
         """Every per-step output of the last step or reset (``quadmanip._native.step_columns()``)."""
         return self._out
+
+
+STAGGER = (None, "reference", "zero")
 
 
 def make_vec_env(env_id: str = "quadmanip/Reach-v1", num_envs: int = 1, **kwargs: Any) -> QuadmanipSB3VecEnv:
