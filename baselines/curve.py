@@ -11,12 +11,20 @@ same episodes. ``wall_s`` is the command's wall time so far, evaluations include
 own time is ``eval_seconds``). The default seed (1) keeps these episodes apart from the
 benchmark's default (seed 0): choosing a checkpoint by its curve does not tune it to the
 episodes it is benchmarked on.
+
+``--keep-best`` does that choosing: whenever a point beats every earlier one (higher success,
+then lower mean steady-state error), the policy measured is saved to ``best/`` (``model.zip``,
+``vecnormalize.pkl``, the run's ``config.json`` and ``best.json`` with the point), a run
+directory of its own that ``baselines.benchmark --policy RUN/best`` evaluates. PPO's late
+drift (a policy that held 100 % for millions of steps and then fell) then costs nothing.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -63,6 +71,7 @@ class LearningCurve(BaseCallback):
         episodes: int,
         seed: int,
         t0: float,
+        keep_best: bool = False,
     ) -> None:
         super().__init__()
         if every < 1 or episodes < 1:
@@ -77,6 +86,10 @@ class LearningCurve(BaseCallback):
         self.t0 = t0
         self.next_at = 0
         self.last_steps = -1
+        self.best_dir = out / "best" if keep_best else None
+        best = self.best_dir / "best.json" if self.best_dir is not None else None
+        # A resumed run keeps the best point so far.
+        self.best: dict[str, Any] | None = json.loads(best.read_text()) if best is not None and best.exists() else None
 
     def _init_callback(self) -> None:
         # A resumed run continues its curve. (The model's count: the callback's own
@@ -121,6 +134,8 @@ class LearningCurve(BaseCallback):
         with self.csv_path.open("a", newline="") as f:
             csv.writer(f).writerow([_fmt(row[c]) for c in COLUMNS])
         self.last_steps = steps
+        if self.best_dir is not None and (self.best is None or rank(row) > rank(self.best)):
+            self.save_best(row, vecnorm)
         plot(self.csv_path, self.png_path, f"{self.task} ({self.mode})")
         print(
             f"[curve] {steps} steps, {row['wall_s'] / 60:.1f} min: success {100 * row['success_rate']:.0f} %, "
@@ -128,6 +143,24 @@ class LearningCurve(BaseCallback):
             flush=True,
         )
         return row
+
+    def save_best(self, row: dict[str, Any], vecnorm: Any) -> None:
+        """The policy just measured, as the run directory ``best/`` (module docstring)."""
+        assert self.best_dir is not None
+        self.best_dir.mkdir(parents=True, exist_ok=True)
+        self.model.save(str(self.best_dir / "model.zip"))
+        if vecnorm is not None:
+            vecnorm.save(str(self.best_dir / "vecnormalize.pkl"))
+        shutil.copy(self.csv_path.parent / "config.json", self.best_dir / "config.json")
+        (self.best_dir / "best.json").write_text(json.dumps(row, indent=2) + "\n")
+        self.best = row
+        print(f"[curve] best so far: saved {self.best_dir}", flush=True)
+
+
+def rank(row: dict[str, Any]) -> tuple[float, float]:
+    """The order ``--keep-best`` keeps: success first, then a lower steady-state error."""
+    err = float(row["steady_pos_err_mm_mean"])
+    return float(row["success_rate"]), -err if math.isfinite(err) else -math.inf
 
 
 def _fmt(v: Any) -> str:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import sys
@@ -78,6 +79,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument(
         "--eval-seed", type=int, default=1, help="seed of the learning curve's held-out episodes (benchmark: 0)"
     )
+    ap.add_argument(
+        "--keep-best",
+        action="store_true",
+        help="save the best learning-curve point's policy to OUT/best (needs --eval-every > 0)",
+    )
     ap.add_argument("--set", default="{}", help="env configuration overrides as a JSON object")
     ap.add_argument(
         "--torch-threads",
@@ -109,6 +115,24 @@ def latest_model(out: Path) -> tuple[Path, Path | None] | None:
         return None
     _, _, p, vn = max(cands, key=lambda c: (c[0], c[1]))
     return p, vn
+
+
+# Hyperparameters that may be given as "lin_X": decaying linearly from X to 0 over the run
+# (rl-baselines3-zoo's spelling).
+SCHEDULED = ("learning_rate", "clip_range")
+
+
+def schedule(name: str, value: Any) -> Any:
+    """``value``, or for ``"lin_X"`` SB3's schedule ``progress_remaining ↦ X·progress_remaining``."""
+    if not isinstance(value, str):
+        return value
+    try:
+        start = float(value.removeprefix("lin_")) if value.startswith("lin_") else math.nan
+    except ValueError:
+        start = math.nan
+    if not (math.isfinite(start) and start > 0):
+        raise UsageError(f"--hyperparams: `{name}`: expected a number or 'lin_X' with X > 0, got {value!r}")
+    return lambda progress_remaining: start * progress_remaining
 
 
 def make_env(
@@ -169,6 +193,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--eval-episodes: must be in 1..=10000, got {args.eval_episodes}")
     if args.eval_seed < 0:
         raise UsageError(f"--eval-seed: must be >= 0, got {args.eval_seed}")
+    if args.keep_best and args.eval_every == 0:
+        raise UsageError("--keep-best: needs the learning curve (--eval-every > 0)")
     out: Path = args.out
     resume_from = None
     if args.resume:
@@ -257,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
         model = algo_cls.load(str(resume_from[0]), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         print(f"resuming from {resume_from[0]} at {model.num_timesteps} steps")
     else:
-        kwargs = dict(hp)
+        kwargs = {k: schedule(k, v) if k in SCHEDULED else v for k, v in hp.items()}
         if kickstart is not None:
             kwargs.update({f"kickstart_{k}": v for k, v in kickstart.items()})
         try:
@@ -311,7 +337,17 @@ def run(args: argparse.Namespace) -> int:
     if args.eval_every > 0:
         from .curve import LearningCurve
 
-        curve = LearningCurve(out, task, mode, env_cfg, args.eval_every, args.eval_episodes, args.eval_seed, t0=t0)
+        curve = LearningCurve(
+            out,
+            task,
+            mode,
+            env_cfg,
+            args.eval_every,
+            args.eval_episodes,
+            args.eval_seed,
+            t0=t0,
+            keep_best=args.keep_best,
+        )
     callbacks = CallbackList(
         [
             CheckpointCallback(
@@ -350,6 +386,9 @@ def run(args: argparse.Namespace) -> int:
         "behaviour_cloning": bc_summary,
     }
     write_json(out / "train_summary.json", summary)
+    if curve is not None and curve.best is not None:
+        # The chosen policy took the whole run to choose.
+        write_json(out / "best" / "train_summary.json", summary | {"selected": curve.best})
     venv.close()
     print(
         f"trained {args.algo} on {task} ({mode}) for {model.num_timesteps} steps "

@@ -159,7 +159,7 @@ def test_the_learning_curve_is_the_benchmarks_measure_on_held_out_episodes(tmp_p
     hp = tmp_path / "plain.toml"
     hp.write_text("[ppo.default]\nn_steps = 128\nbatch_size = 256\nn_epochs = 1\n")
     args = ["--num-envs", "4", "--no-progress", "--hyperparams", str(hp), "--out", str(out)]
-    r = cli("train", *args, "--timesteps", "2048", "--eval-every", "1024", "--eval-episodes", "4")
+    r = cli("train", *args, "--timesteps", "2048", "--eval-every", "1024", "--eval-episodes", "4", "--keep-best")
     assert r.returncode == 0, r.stderr
     lines = (out / "learning_curve.csv").read_text().splitlines()
     header = lines[0].split(",")
@@ -176,6 +176,17 @@ def test_the_learning_curve_is_the_benchmarks_measure_on_held_out_episodes(tmp_p
     ev = json.loads(r.stdout)["results"][0]
     assert float(rows[-1]["success_rate"]) == ev["success_rate"]
     assert f"{ev['steady_pos_err_mm_mean']:.6g}" == rows[-1]["steady_pos_err_mm_mean"]
+    # --keep-best: best/ holds the policy of the curve's best point (success, then error),
+    # which is what baselines.evaluate measures of it.
+    from baselines.curve import rank
+
+    best = json.loads((out / "best" / "best.json").read_text())
+    assert best["env_steps"] == int(max(rows, key=rank)["env_steps"])
+    r = cli("evaluate", "--policy", str(out / "best"), "--episodes", "4", "--seed", "1", "--json")
+    assert r.returncode == 0, r.stderr
+    ev = json.loads(r.stdout)["results"][0]
+    assert (ev["success_rate"], ev["steady_pos_err_mm_mean"]) == (best["success_rate"], best["steady_pos_err_mm_mean"])
+    assert json.loads((out / "best" / "train_summary.json").read_text())["selected"] == best
     # A resumed run continues the curve; --eval-every 0 writes none.
     r = cli("train", *args, "--timesteps", "3072", "--eval-every", "1024", "--eval-episodes", "4", "--resume")
     assert r.returncode == 0, r.stderr
@@ -187,6 +198,8 @@ def test_the_learning_curve_is_the_benchmarks_measure_on_held_out_episodes(tmp_p
     assert not (other / "learning_curve.csv").exists()
     r = cli("train", *args[:-1], str(tmp_path / "x"), "--eval-every", "-1")
     assert r.returncode == 2 and "--eval-every: must be >= 0" in r.stderr
+    r = cli("train", *args[:-1], str(tmp_path / "x"), "--eval-every", "0", "--keep-best")
+    assert r.returncode == 2 and "--keep-best: needs the learning curve" in r.stderr
 
 
 def test_training_over_grpc(tmp_path, server):
@@ -284,3 +297,15 @@ def test_a_bad_kickstart_table_is_named(tmp_path, table, needle):
         str(tmp_path / "x"),
     )
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_linear_schedules_decay_to_zero_and_bad_ones_are_named():
+    from baselines.common import UsageError
+    from baselines.train import schedule
+
+    lr = schedule("learning_rate", "lin_3e-4")
+    assert [lr(p) for p in (1.0, 0.5, 0.0)] == [3e-4, 1.5e-4, 0.0]  # SB3's progress remaining
+    assert schedule("clip_range", 0.2) == 0.2
+    for bad in ("lin_x", "3e-4", "lin_-1", "lin_nan"):
+        with pytest.raises(UsageError, match=f"`clip_range`: expected a number or 'lin_X' with X > 0, got '{bad}'"):
+            schedule("clip_range", bad)
