@@ -451,6 +451,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--set", default="{}", help="env configuration overrides (JSON object) for every policy")
     ap.add_argument("--sweep", action="append", default=None, help=f"only these sweeps (of {', '.join(SWEEPS)})")
     ap.add_argument("--no-sweeps", action="store_true", help="skip the sweeps")
+    ap.add_argument("--sweep-episodes", type=int, default=None, help="episodes per sweep value (default: the suite's)")
     ap.add_argument("--json", action="store_true", help="print the report as JSON")
     ap.add_argument("--out", type=Path, default=None, help="write report.md, report.json and the plots here")
     ap.add_argument("--readme", type=Path, default=None, help="replace this file's benchmark block for the task")
@@ -482,6 +483,10 @@ def run(args: argparse.Namespace) -> int:
         if not 1 <= args.episodes <= 10_000:
             raise UsageError(f"--episodes: must be in 1..=10000, got {args.episodes}")
         episodes = args.episodes
+    if args.sweep_episodes is not None:
+        if not 1 <= args.sweep_episodes <= 10_000:
+            raise UsageError(f"--sweep-episodes: must be in 1..=10000, got {args.sweep_episodes}")
+        sweep_eps = args.sweep_episodes
     if args.seed < 0 or args.seed >= 2**64:
         raise UsageError(f"--seed: must be in 0..2**64, got {args.seed}")
     user = json_object("--set", args.set)

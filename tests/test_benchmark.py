@@ -84,12 +84,17 @@ def test_track_transients_are_measured_against_the_segment_target(tmp_path):
         "dob",
         "--sweep",
         "payload_kg",
+        "--sweep-episodes",
+        "1",
         "--json",
         "--out",
         str(tmp_path),
     )
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
+    assert rep["protocol"]["sweep_episodes"] == 1
+    # One episode per value: every success rate is 0 or 1.
+    assert set(rep["sweeps"]["payload_kg"]["dob (1 kHz)"]["success_rate"]) <= {0.0, 1.0}
     t = rep["transient"]["dob (1 kHz)"]
     assert t["pick_episodes"] == 2 and t["release_episodes"] == 2
     # The paper scenario's figures (README): ~29 mm peaks, back within 1 cm in 1.5-3.5 s.
@@ -130,6 +135,7 @@ def test_pick_place_transients_hold_the_grasp_pose(tmp_path):
         (["--sweep", "gravity"], "--sweep: unknown sweep 'gravity'"),
         (["--set", '{"seed_stream": "train"}'], "held-out 'eval' stream"),
         (["--episodes", "0"], "--episodes: must be in 1..=10000"),
+        (["--sweep-episodes", "0"], "--sweep-episodes: must be in 1..=10000"),
         (["--task", "Reach-v0"], "--task: unknown task 'Reach-v0'"),
         (
             ["--policy", "dob", "--readme", "/nonexistent/README.md", "--no-sweeps", "--episodes", "1"],
