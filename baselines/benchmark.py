@@ -23,8 +23,10 @@ Rules (SPEC §7; the symmetric protocol of Kunapuli et al. 2025, "Leveling the P
 
 ``--out DIR`` writes ``report.md``, ``report.json`` and the plots ``error_vs_time.png``,
 ``sweeps.png`` (and ``transient.png``); ``--json`` prints the report as JSON; ``--readme FILE``
-replaces the block between ``<!-- benchmark:TASK:begin -->`` and ``<!-- benchmark:TASK:end -->``
-in FILE with the report's tables.
+(repeatable) replaces the block between ``<!-- benchmark:TASK:begin -->`` and
+``<!-- benchmark:TASK:end -->`` in FILE with the report's tables, and one between
+``<!-- benchmark:TASK:recipes:begin -->`` and ``…:recipes:end -->`` with the recipe table alone
+(training seeds grouped: mean and worst, against the DOB).
 """
 
 from __future__ import annotations
@@ -251,62 +253,119 @@ def recipe_of(spec: str) -> str | None:
 
 def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
     """Per recipe (learned policies grouped by :func:`recipe_of`, in order of appearance):
-    the seeds' mean and worst success and steady-state error, and their training wall time."""
+    the seeds' mean and worst success and steady-state error, and their training wall time;
+    where the report has the DOB (``dob``, 1 kHz), the same against it: the steady error as a
+    multiple of the DOB's, the pick and release peaks (tasks with transients) and, over every
+    sweep value, the largest multiple of the DOB's steady error and the largest success
+    shortfall (issue #12's "never worse than the DOB alone by more than 10 %")."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in report["policies"]:
         name = recipe_of(r["spec"])
         if name is not None:
             groups.setdefault(name, []).append(r)
+    dob = next((r for r in report["policies"] if r["spec"] == "dob"), None)
+    trans = report.get("transient") or {}
+    sweeps = report.get("sweeps") or {}
     out = []
     for name, rows in groups.items():
         succ = [r["success_rate"] for r in rows]
         err = [r["steady_pos_err_mm_mean"] for r in rows]
         minutes = [r["train_minutes"] for r in rows if r.get("train_minutes") is not None]
-        out.append(
-            {
-                "recipe": name,
-                "action_mode": rows[0]["action_mode"],
-                "seeds": len(rows),
-                "success_mean": float(np.mean(succ)),
-                "success_worst": float(np.min(succ)),
-                "steady_pos_err_mm_mean": float(np.mean(err)),
-                "steady_pos_err_mm_worst": float(np.max(err)),
-                "train_minutes_mean": float(np.mean(minutes)) if minutes else None,
-                "train_minutes_max": float(np.max(minutes)) if minutes else None,
-            }
-        )
+        g: dict[str, Any] = {
+            "recipe": name,
+            "action_mode": rows[0]["action_mode"],
+            "seeds": len(rows),
+            "success_mean": float(np.mean(succ)),
+            "success_worst": float(np.min(succ)),
+            "steady_pos_err_mm_mean": float(np.mean(err)),
+            "steady_pos_err_mm_worst": float(np.max(err)),
+            "train_minutes_mean": float(np.mean(minutes)) if minutes else None,
+            "train_minutes_max": float(np.max(minutes)) if minutes else None,
+        }
+        if dob is not None:
+            base = dob["steady_pos_err_mm_mean"]
+            ratio = [e / base if base > 0 else math.inf for e in err]
+            g["vs_dob_err_mean"], g["vs_dob_err_worst"] = float(np.mean(ratio)), float(np.max(ratio))
+            for kind in ("pick", "release"):
+                ref = trans.get(dob["policy"], {}).get(f"{kind}_peak_mm")
+                peaks = [trans.get(r["policy"], {}).get(f"{kind}_peak_mm") for r in rows]
+                if ref is None or any(v is None for v in peaks):
+                    continue
+                g[f"{kind}_peak_mm_mean"], g[f"{kind}_peak_mm_worst"] = float(np.mean(peaks)), float(np.max(peaks))
+                g[f"{kind}_peak_vs_dob_mean"] = float(np.mean(peaks)) / ref - 1.0
+                g[f"{kind}_peak_vs_dob_worst"] = float(np.max(peaks)) / ref - 1.0
+            worst_err, worst_drop = -math.inf, -math.inf
+            for sw in sweeps.values():
+                ref_sw = sw.get(dob["policy"])
+                if ref_sw is None:
+                    continue
+                for r in rows:
+                    mine = sw.get(r["policy"])
+                    if mine is None:
+                        continue
+                    for e, e0, s1, s0 in zip(
+                        mine["steady_pos_err_mm_mean"],
+                        ref_sw["steady_pos_err_mm_mean"],
+                        mine["success_rate"],
+                        ref_sw["success_rate"],
+                        strict=True,
+                    ):
+                        worst_drop = max(worst_drop, s0 - s1)
+                        if math.isfinite(e0) and e0 > 0 and s0 > 0:
+                            worst_err = max(worst_err, e / e0 if math.isfinite(e) else math.inf)
+            if worst_drop > -math.inf:
+                g["sweep_err_vs_dob_worst"] = worst_err if worst_err > -math.inf else None
+                g["sweep_success_drop_worst"] = worst_drop
+        out.append(g)
     return out
 
 
 def recipe_table(report: dict[str, Any]) -> str:
+    """The recipes of :func:`recipes` as a table; the columns against the DOB appear where
+    the report has them."""
     rows = recipes(report)
     if not rows:
         return ""
-    head = [
-        "recipe",
-        "mode",
-        "seeds",
-        "success mean (worst)",
-        "steady pos. error mean (worst), mm",
-        "training time mean (max), min",
-    ]
+
+    def has(key: str) -> bool:
+        return any(key in r for r in rows)
+
+    head = ["recipe", "mode", "seeds", "success mean (worst)", "steady pos. error mean (worst), mm"]
+    if has("vs_dob_err_mean"):
+        head.append("× the DOB's")
+    kinds = [k for k in ("pick", "release") if has(f"{k}_peak_mm_mean")]
+    head += [f"{k} peak mean (worst), mm, vs DOB" for k in kinds]
+    if has("sweep_success_drop_worst"):
+        head.append("sweeps, worst: error × DOB / success − DOB")
+    head.append("training time mean (max), min")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        t = r["train_minutes_mean"]
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    f"`{r['recipe']}`",
-                    r["action_mode"],
-                    str(r["seeds"]),
-                    f"{100 * r['success_mean']:.0f} % ({100 * r['success_worst']:.0f} %)",
-                    f"{r['steady_pos_err_mm_mean']:.2f} ({r['steady_pos_err_mm_worst']:.2f})",
-                    "–" if t is None else f"{t:.1f} ({r['train_minutes_max']:.1f})",
-                ]
+        cells = [
+            f"`{r['recipe']}`",
+            r["action_mode"],
+            str(r["seeds"]),
+            f"{100 * r['success_mean']:.0f} % ({100 * r['success_worst']:.0f} %)",
+            f"{r['steady_pos_err_mm_mean']:.2f} ({r['steady_pos_err_mm_worst']:.2f})",
+        ]
+        if has("vs_dob_err_mean"):
+            cells.append(f"{r['vs_dob_err_mean']:.2f} ({r['vs_dob_err_worst']:.2f})" if "vs_dob_err_mean" in r else "–")
+        for k in kinds:
+            cells.append(
+                f"{r[f'{k}_peak_mm_mean']:.1f} ({r[f'{k}_peak_mm_worst']:.1f}), "
+                f"{100 * r[f'{k}_peak_vs_dob_mean']:+.0f} % ({100 * r[f'{k}_peak_vs_dob_worst']:+.0f} %)"
+                if f"{k}_peak_mm_mean" in r
+                else "–"
             )
-            + " |"
-        )
+        if has("sweep_success_drop_worst"):
+            e = r.get("sweep_err_vs_dob_worst")
+            cells.append(
+                "–"
+                if "sweep_success_drop_worst" not in r
+                else f"{'–' if e is None else f'{e:.2f}×'} / {-100 * r['sweep_success_drop_worst']:+.0f} pts"
+            )
+        t = r["train_minutes_mean"]
+        cells.append("–" if t is None else f"{t:.1f} ({r['train_minutes_max']:.1f})")
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -423,17 +482,28 @@ def plots(report: dict[str, Any], curves: dict[str, Any], out: Path) -> None:
         plt.close(fig)
 
 
-def replace_readme_block(path: Path, task: str, text: str) -> None:
-    begin, end = f"<!-- benchmark:{task}:begin -->", f"<!-- benchmark:{task}:end -->"
+def replace_readme_block(path: Path, task: str, blocks: dict[str, str]) -> None:
+    """Replaces, in ``path``, every block ``<!-- benchmark:TASK[:KIND]:begin -->`` …
+    ``<!-- benchmark:TASK[:KIND]:end -->`` whose kind ``blocks`` has (``""``: the full report
+    block, ``"recipes"``: the recipe table alone); at least one must be there."""
     try:
         src = path.read_text()
     except FileNotFoundError:
         raise UsageError(f"--readme: no such file {str(path)!r}") from None
-    if begin not in src or end not in src:
-        raise UsageError(f"--readme: {path} has no `{begin}` … `{end}` block")
-    head, rest = src.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    path.write_text(f"{head}{begin}\n{text}\n{end}{tail}")
+    found = False
+    for kind, text in blocks.items():
+        tag = f"benchmark:{task}" + (f":{kind}" if kind else "")
+        begin, end = f"<!-- {tag}:begin -->", f"<!-- {tag}:end -->"
+        if begin not in src or end not in src:
+            continue
+        head, rest = src.split(begin, 1)
+        _, tail = rest.split(end, 1)
+        src = f"{head}{begin}\n{text}\n{end}{tail}"
+        found = True
+    if not found:
+        begin, end = f"<!-- benchmark:{task}:begin -->", f"<!-- benchmark:{task}:end -->"
+        raise UsageError(f"--readme: {path} has no `{begin}` … `{end}` block (nor a `:recipes` one)")
+    path.write_text(src)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -454,7 +524,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--sweep-episodes", type=int, default=None, help="episodes per sweep value (default: the suite's)")
     ap.add_argument("--json", action="store_true", help="print the report as JSON")
     ap.add_argument("--out", type=Path, default=None, help="write report.md, report.json and the plots here")
-    ap.add_argument("--readme", type=Path, default=None, help="replace this file's benchmark block for the task")
+    ap.add_argument(
+        "--readme",
+        type=Path,
+        action="append",
+        default=None,
+        help="replace this file's benchmark blocks for the task: the full one and/or `:recipes` (repeatable)",
+    )
     ns = ap.parse_args(argv)
     ns.argv = list(sys.argv[1:] if argv is None else argv)
     return ns
@@ -577,7 +653,7 @@ def run(args: argparse.Namespace) -> int:
         write_json(args.out / "report.json", jsonable(report))
         (args.out / "report.md").write_text(markdown(report))
         plots(report, {"time": time_curves, "transient": transient_curves}, args.out)
-    if args.readme is not None:
+    if args.readme:
         block = [main_table(report)]
         if recipe_table(report):
             block += ["", recipe_table(report)]
@@ -586,7 +662,8 @@ def run(args: argparse.Namespace) -> int:
         if report["sweeps"]:
             block += ["", f"Sweeps: success / steady position error (mm), {sweep_eps} episodes per value.", ""]
             block.append(sweep_tables(report))
-        replace_readme_block(args.readme, task, "\n".join(block))
+        for path in args.readme:
+            replace_readme_block(path, task, {"": "\n".join(block), "recipes": recipe_table(report)})
     if args.json:
         print(json.dumps(jsonable(report), indent=2))
     else:

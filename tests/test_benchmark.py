@@ -71,6 +71,26 @@ def test_the_quick_benchmark_writes_the_report_and_tells_policies_apart(tmp_path
     assert "| `dob (1 kHz)` | 100 %" in text
 
 
+def test_a_shipped_model_is_benchmarked_into_a_recipes_block(tmp_path):
+    full, short = tmp_path / "full.md", tmp_path / "short.md"
+    full.write_text("<!-- benchmark:Reach-v1:begin -->\n<!-- benchmark:Reach-v1:end -->\n")
+    short.write_text("a\n<!-- benchmark:Reach-v1:recipes:begin -->\nold\n<!-- benchmark:Reach-v1:recipes:end -->\nb\n")
+    args = ["--task", "Reach-v1", "--suite", "quick", "--episodes", "2", "--no-sweeps"]
+    r = cli(
+        "benchmark", *args, "--policy", "models/reach-residual", "--policy", "dob",
+        "--readme", str(full), "--readme", str(short),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    text = short.read_text()
+    assert text.startswith("a\n") and text.endswith("b\n") and "old" not in text
+    assert "| `reach-residual` | residual | 1 | 100 % (100 %) |" in text and "| `dob (1 kHz)`" not in text
+    assert "| `dob (1 kHz)` | 100 %" in full.read_text() and "| `reach-residual` | residual | 1 |" in full.read_text()
+    none = tmp_path / "none.md"
+    none.write_text("nothing\n")
+    r = cli("benchmark", *args, "--policy", "dob", "--readme", str(none))
+    assert r.returncode == 2 and "has no `<!-- benchmark:Reach-v1:begin -->`" in r.stderr
+
+
 def test_track_transients_are_measured_against_the_segment_target(tmp_path):
     r = cli(
         "benchmark",
@@ -215,12 +235,18 @@ def test_training_seeds_are_grouped_by_recipe_with_mean_and_worst():
     from baselines.benchmark import recipe_of, recipe_table, recipes
 
     def row(spec, mode, s, e, t):
-        return {"spec": spec, "action_mode": mode, "success_rate": s, "steady_pos_err_mm_mean": e, "train_minutes": t}
+        return {
+            "policy": spec,
+            "spec": spec,
+            "action_mode": mode,
+            "success_rate": s,
+            "steady_pos_err_mm_mean": e,
+            "train_minutes": t,
+        }
 
     rep = {
         "policies": [
             row("models/reach-motor", "motor", 0.9, 4.0, 20.0),
-            row("dob", "setpoint", 1.0, 1.8, None),
             row("models/reach-motor-seed1", "motor", 0.8, 6.0, 30.0),
             row("runs/other/model.zip", "dob", 0.5, 9.0, None),
             row("models/reach-motor-seed2/", "motor", 1.0, 5.0, 25.0),
@@ -236,3 +262,32 @@ def test_training_seeds_are_grouped_by_recipe_with_mean_and_worst():
     table = recipe_table(rep)
     assert "| `reach-motor` | motor | 3 | 90 % (80 %) | 5.00 (6.00) | 25.0 (30.0) |" in table
     assert "| `other` | dob | 1 | 50 % (50 %) | 9.00 (9.00) | – |" in table
+    # With the DOB in the report: the multiple of its steady error, the transient peaks against
+    # its own, and the worst sweep value against it.
+    rep["policies"].insert(1, row("dob", "setpoint", 1.0, 2.0, None))
+    rep["transient"] = {
+        "dob": {"pick_peak_mm": 20.0, "release_peak_mm": 30.0},
+        "models/reach-motor": {"pick_peak_mm": 10.0, "release_peak_mm": 21.0},
+        "models/reach-motor-seed1": {"pick_peak_mm": 14.0, "release_peak_mm": 24.0},
+        "models/reach-motor-seed2/": {"pick_peak_mm": 12.0, "release_peak_mm": 27.0},
+    }
+    sw = {"success_rate": [1.0, 1.0], "steady_pos_err_mm_mean": [2.0, 4.0]}
+    rep["sweeps"] = {
+        "payload_kg": {
+            "values": [0.0, 0.1],
+            "dob": sw,
+            "models/reach-motor": {"success_rate": [1.0, 0.75], "steady_pos_err_mm_mean": [2.0, 6.0]},
+            "models/reach-motor-seed1": sw,
+            "models/reach-motor-seed2/": sw,
+        }
+    }
+    m = recipes(rep)[0]
+    assert (m["vs_dob_err_mean"], m["vs_dob_err_worst"]) == (pytest.approx(2.5), 3.0)
+    assert m["pick_peak_mm_mean"] == pytest.approx(12.0) and m["pick_peak_vs_dob_mean"] == pytest.approx(-0.4)
+    assert m["release_peak_vs_dob_worst"] == pytest.approx(-0.1)
+    assert m["sweep_err_vs_dob_worst"] == pytest.approx(1.5) and m["sweep_success_drop_worst"] == pytest.approx(0.25)
+    table = recipe_table(rep)
+    assert (
+        "| `reach-motor` | motor | 3 | 90 % (80 %) | 5.00 (6.00) | 2.50 (3.00) | 12.0 (14.0), -40 % (-30 %) "
+        "| 24.0 (27.0), -20 % (-10 %) | 1.50× / -25 pts | 25.0 (30.0) |"
+    ) in table, table
