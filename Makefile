@@ -27,10 +27,10 @@ build: toolchain
 	$(CARGO) build --release --bin quadmanip
 
 # The main job (README): the paper's DOB-vs-FMRLC reproduction, an SB3 PPO policy trained on
-# Reach-v1 (dob mode) with the imitation recipe (--variant imitation: a DAgger warm start on the DOB's
-# reference action, then PPO with the kickstarting teacher term; about 7 min, at most
-# DEMO_MINUTES), and the benchmark of what it trained against the DOB and FMRLC on held-out
-# episodes. Everything lands under $(RESULTS)/.
+# Reach-v1 (dob mode) with PPO from scratch, the shipped recipe [ppo."Reach-v1".dob] (no
+# imitation, no teacher: 4 M steps, about 9 min here, at most DEMO_MINUTES; seed 0, so unless
+# the budget stops it first its policy is models/reach-dob-scratch), and the benchmark of what
+# it trained against the DOB and FMRLC on held-out episodes. Everything lands under $(RESULTS)/.
 DEMO_MINUTES ?= 10
 demo: build python
 	@mkdir -p $(RESULTS)
@@ -41,9 +41,9 @@ demo: build python
 	$(BIN) gains --gains paper
 	$(BIN) paper --controller dob --gains paper --noise on --seed 0 --out $(RESULTS)/paper-dob-table1 | tail -4
 	@echo
-	@echo "== 3. training on Reach-v1 (dob mode), shipped hyperparameters, at most $(DEMO_MINUTES) min =="
+	@echo "== 3. PPO from scratch on Reach-v1 (dob mode), the shipped recipe, at most $(DEMO_MINUTES) min =="
 	rm -rf $(RESULTS)/runs/reach-ppo-demo
-	$(VPY) -m baselines.train --algo ppo --task Reach-v1 --action-mode dob --variant imitation \
+	$(VPY) -m baselines.train --algo ppo --task Reach-v1 --action-mode dob --eval-every 500000 \
 		--time-budget-min $(DEMO_MINUTES) --out $(RESULTS)/runs/reach-ppo-demo
 	@echo
 	@echo "== 4. the benchmark: learned vs DOB vs FMRLC on held-out episodes =="
@@ -51,18 +51,24 @@ demo: build python
 		--policy $(RESULTS)/runs/reach-ppo-demo --policy dob --policy dob:dob --policy fmrlc \
 		--out $(RESULTS)/benchmark-demo
 
-# Every learned-vs-DOB figure of docs/benchmark.md: the benchmark of the shipped models/ against the
-# analytic controllers, written into its benchmark blocks; reports under
-# $(RESULTS)/benchmark/.
+# Every learned-vs-DOB figure of docs/benchmark.md and the README's learning table: the benchmark
+# of the shipped models/ against the analytic controllers, written into their benchmark blocks;
+# reports under $(RESULTS)/benchmark/.
 benchmark: python
 	$(VPY) -m baselines.benchmark --task Reach-v1 --suite standard \
 		--policy models/reach-dob --policy models/reach-dob-seed1 --policy models/reach-dob-seed2 \
+		--policy models/reach-dob-scratch --policy models/reach-dob-scratch-seed1 --policy models/reach-dob-scratch-seed2 \
 		--policy models/reach-residual --policy models/reach-residual-seed1 --policy models/reach-residual-seed2 \
 		--policy dob --policy dob:dob --policy fmrlc \
-		--out $(RESULTS)/benchmark/reach --readme docs/benchmark.md
-	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 \
-		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc --no-sweeps \
-		--out $(RESULTS)/benchmark/track --readme docs/benchmark.md
+		--out $(RESULTS)/benchmark/reach --readme docs/benchmark.md --readme README.md
+	$(VPY) -m baselines.benchmark --task PickPlace-v1 --suite standard --sweep-episodes 16 \
+		--policy models/pickplace-residual --policy models/pickplace-residual-seed1 --policy models/pickplace-residual-seed2 \
+		--policy dob --policy dob:dob \
+		--out $(RESULTS)/benchmark/pickplace --readme docs/benchmark.md --readme README.md
+	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 --sweep-episodes 8 \
+		--policy models/track-residual --policy models/track-residual-seed1 --policy models/track-residual-seed2 \
+		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc \
+		--out $(RESULTS)/benchmark/track --readme docs/benchmark.md --readme README.md
 
 fmt:
 	$(CARGO) fmt --all -- --check
