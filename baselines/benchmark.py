@@ -251,6 +251,11 @@ def recipe_of(spec: str) -> str | None:
     return re.sub(r"-seed\d+$", "", run.name)
 
 
+# Below this steady error (mm) of the DOB a multiple of it is not a measure (PickPlace-v1 with
+# the noise off: the DOB holds the place pose to 0.00 mm): the recipe table gives the excess.
+RATIO_FLOOR_MM = 0.5
+
+
 def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
     """Per recipe (learned policies grouped by :func:`recipe_of`, in order of appearance):
     the seeds' mean and worst success and steady-state error, and their training wall time;
@@ -284,8 +289,12 @@ def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
         }
         if dob is not None:
             base = dob["steady_pos_err_mm_mean"]
-            ratio = [e / base if base > 0 else math.inf for e in err]
-            g["vs_dob_err_mean"], g["vs_dob_err_worst"] = float(np.mean(ratio)), float(np.max(ratio))
+            if base >= RATIO_FLOOR_MM:
+                ratio = [e / base for e in err]
+                g["vs_dob_err_mean"], g["vs_dob_err_worst"] = float(np.mean(ratio)), float(np.max(ratio))
+            else:  # a multiple of (nearly) zero says nothing: the excess in mm instead
+                g["vs_dob_err_excess_mean"] = float(np.mean(err)) - base
+                g["vs_dob_err_excess_worst"] = float(np.max(err)) - base
             for kind in ("pick", "release"):
                 ref = trans.get(dob["policy"], {}).get(f"{kind}_peak_mm")
                 peaks = [trans.get(r["policy"], {}).get(f"{kind}_peak_mm") for r in rows]
@@ -311,7 +320,7 @@ def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
                         strict=True,
                     ):
                         worst_drop = max(worst_drop, s0 - s1)
-                        if math.isfinite(e0) and e0 > 0 and s0 > 0:
+                        if math.isfinite(e0) and e0 >= RATIO_FLOOR_MM and s0 > 0:
                             worst_err = max(worst_err, e / e0 if math.isfinite(e) else math.inf)
             if worst_drop > -math.inf:
                 g["sweep_err_vs_dob_worst"] = worst_err if worst_err > -math.inf else None
@@ -331,8 +340,9 @@ def recipe_table(report: dict[str, Any]) -> str:
         return any(key in r for r in rows)
 
     head = ["recipe", "mode", "seeds", "success mean (worst)", "steady pos. error mean (worst), mm"]
-    if has("vs_dob_err_mean"):
-        head.append("× the DOB's")
+    vs = has("vs_dob_err_mean") or has("vs_dob_err_excess_mean")
+    if vs:
+        head.append("against the DOB's")
     kinds = [k for k in ("pick", "release") if has(f"{k}_peak_mm_mean")]
     head += [f"{k} peak mean (worst), mm, vs DOB" for k in kinds]
     if has("sweep_success_drop_worst"):
@@ -347,8 +357,13 @@ def recipe_table(report: dict[str, Any]) -> str:
             f"{100 * r['success_mean']:.0f} % ({100 * r['success_worst']:.0f} %)",
             f"{r['steady_pos_err_mm_mean']:.2f} ({r['steady_pos_err_mm_worst']:.2f})",
         ]
-        if has("vs_dob_err_mean"):
-            cells.append(f"{r['vs_dob_err_mean']:.2f} ({r['vs_dob_err_worst']:.2f})" if "vs_dob_err_mean" in r else "–")
+        if vs:
+            if "vs_dob_err_mean" in r:
+                cells.append(f"{r['vs_dob_err_mean']:.2f}× ({r['vs_dob_err_worst']:.2f}×)")
+            elif "vs_dob_err_excess_mean" in r:
+                cells.append(f"{r['vs_dob_err_excess_mean']:+.2f} mm ({r['vs_dob_err_excess_worst']:+.2f} mm)")
+            else:
+                cells.append("–")
         for k in kinds:
             cells.append(
                 f"{r[f'{k}_peak_mm_mean']:.1f} ({r[f'{k}_peak_mm_worst']:.1f}), "
@@ -480,6 +495,20 @@ def plots(report: dict[str, Any], curves: dict[str, Any], out: Path) -> None:
         fig.tight_layout()
         fig.savefig(out / "transient.png", dpi=110)
         plt.close(fig)
+
+
+def readme_blocks(report: dict[str, Any]) -> dict[str, str]:
+    """What ``--readme`` writes: the full block (``""``) and the recipe table alone."""
+    block = [main_table(report)]
+    if recipe_table(report):
+        block += ["", recipe_table(report)]
+    if report["transient"]:
+        block += ["", transient_table(report)]
+    if report["sweeps"]:
+        n = report["protocol"]["sweep_episodes"]
+        block += ["", f"Sweeps: success / steady position error (mm), {n} episodes per value.", ""]
+        block.append(sweep_tables(report))
+    return {"": "\n".join(block), "recipes": recipe_table(report)}
 
 
 def replace_readme_block(path: Path, task: str, blocks: dict[str, str]) -> None:
@@ -653,17 +682,8 @@ def run(args: argparse.Namespace) -> int:
         write_json(args.out / "report.json", jsonable(report))
         (args.out / "report.md").write_text(markdown(report))
         plots(report, {"time": time_curves, "transient": transient_curves}, args.out)
-    if args.readme:
-        block = [main_table(report)]
-        if recipe_table(report):
-            block += ["", recipe_table(report)]
-        if report["transient"]:
-            block += ["", transient_table(report)]
-        if report["sweeps"]:
-            block += ["", f"Sweeps: success / steady position error (mm), {sweep_eps} episodes per value.", ""]
-            block.append(sweep_tables(report))
-        for path in args.readme:
-            replace_readme_block(path, task, {"": "\n".join(block), "recipes": recipe_table(report)})
+    for path in args.readme or []:
+        replace_readme_block(path, task, readme_blocks(report))
     if args.json:
         print(json.dumps(jsonable(report), indent=2))
     else:

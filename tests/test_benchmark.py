@@ -288,6 +288,14 @@ def test_training_seeds_are_grouped_by_recipe_with_mean_and_worst():
     assert m["sweep_err_vs_dob_worst"] == pytest.approx(1.5) and m["sweep_success_drop_worst"] == pytest.approx(0.25)
     table = recipe_table(rep)
     assert (
-        "| `reach-motor` | motor | 3 | 90 % (80 %) | 5.00 (6.00) | 2.50 (3.00) | 12.0 (14.0), -40 % (-30 %) "
+        "| `reach-motor` | motor | 3 | 90 % (80 %) | 5.00 (6.00) | 2.50× (3.00×) | 12.0 (14.0), -40 % (-30 %) "
         "| 24.0 (27.0), -20 % (-10 %) | 1.50× / -25 pts | 25.0 (30.0) |"
     ) in table, table
+    # A DOB at (nearly) zero error: the excess in mm, no multiple; sweep values where the DOB
+    # is below the floor are left out of the worst multiple.
+    rep["policies"][1]["steady_pos_err_mm_mean"] = 0.1
+    sw["steady_pos_err_mm_mean"][1] = 0.1
+    m = recipes(rep)[0]
+    assert "vs_dob_err_mean" not in m and m["vs_dob_err_excess_worst"] == pytest.approx(5.9)
+    assert m["sweep_err_vs_dob_worst"] == pytest.approx(1.0)  # 2.0 / 2.0 at the first value
+    assert "| +4.90 mm (+5.90 mm) |" in recipe_table(rep)
