@@ -65,7 +65,7 @@ benchmark: python
 		--policy models/pickplace-residual --policy models/pickplace-residual-seed1 --policy models/pickplace-residual-seed2 \
 		--policy dob --policy dob:dob \
 		--out $(RESULTS)/benchmark/pickplace --readme docs/benchmark.md --readme README.md
-	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 --sweep-episodes 8 \
+	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 --no-sweeps \
 		--policy models/track-residual --policy models/track-residual-seed1 --policy models/track-residual-seed2 \
 		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc \
 		--out $(RESULTS)/benchmark/track --readme docs/benchmark.md --readme README.md

@@ -376,7 +376,7 @@ def recipe_table(report: dict[str, Any]) -> str:
             cells.append(
                 "–"
                 if "sweep_success_drop_worst" not in r
-                else f"{'–' if e is None else f'{e:.2f}×'} / {-100 * r['sweep_success_drop_worst']:+.0f} pts"
+                else f"{'–' if e is None else f'{e:.2f}×'} / {-100 * r['sweep_success_drop_worst'] + 0.0:+.0f} pts"
             )
         t = r["train_minutes_mean"]
         cells.append("–" if t is None else f"{t:.1f} ({r['train_minutes_max']:.1f})")
