@@ -499,16 +499,17 @@ def plots(report: dict[str, Any], curves: dict[str, Any], out: Path) -> None:
 
 def readme_blocks(report: dict[str, Any]) -> dict[str, str]:
     """What ``--readme`` writes: the full block (``""``) and the recipe table alone."""
+    recipes_md = recipe_table(report)
     block = [main_table(report)]
-    if recipe_table(report):
-        block += ["", recipe_table(report)]
+    if recipes_md:
+        block += ["", recipes_md]
     if report["transient"]:
         block += ["", transient_table(report)]
     if report["sweeps"]:
         n = report["protocol"]["sweep_episodes"]
         block += ["", f"Sweeps: success / steady position error (mm), {n} episodes per value.", ""]
         block.append(sweep_tables(report))
-    return {"": "\n".join(block), "recipes": recipe_table(report)}
+    return {"": "\n".join(block), "recipes": recipes_md}
 
 
 def replace_readme_block(path: Path, task: str, blocks: dict[str, str]) -> None:

@@ -76,6 +76,7 @@ class LearningCurve(BaseCallback):
         super().__init__()
         if every < 1 or episodes < 1:
             raise ValueError("the learning curve needs every >= 1 and episodes >= 1")
+        self.out = out
         self.csv_path = out / "learning_curve.csv"
         self.png_path = out / "learning_curve.png"
         self.task, self.mode = task, mode
@@ -151,7 +152,7 @@ class LearningCurve(BaseCallback):
         self.model.save(str(self.best_dir / "model.zip"))
         if vecnorm is not None:
             vecnorm.save(str(self.best_dir / "vecnormalize.pkl"))
-        shutil.copy(self.csv_path.parent / "config.json", self.best_dir / "config.json")
+        shutil.copy(self.out / "config.json", self.best_dir / "config.json")
         (self.best_dir / "best.json").write_text(json.dumps(row, indent=2) + "\n")
         self.best = row
         print(f"[curve] best so far: saved {self.best_dir}", flush=True)
