@@ -5,6 +5,7 @@
 
 use std::hint::black_box;
 use std::sync::Arc;
+use std::time::Instant;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
@@ -97,8 +98,50 @@ fn bench(c: &mut Criterion) {
         0.0,
         5.0,
     );
-    let reference = traj.eval(2.5);
+    // The call on the states of a real closed loop: the DOB flying the plant along the
+    // quintic at 1 kHz, a case every 25 ms (controller, measurement, reference).
+    let mut sim = Sim::new(Arc::new(Model::qms()), SimConfig::default(), x).unwrap();
+    let q0 = x.q_paper();
+    let mut live = DobController::new(DobGains::tuned(), &model, &q0, 0.0).unwrap();
+    let mut cases = Vec::new();
+    for k in 0..5000 {
+        let q = sim.state().q_paper();
+        let reference = traj.eval(k as f64 * 1e-3);
+        if k % 25 == 0 {
+            cases.push((live.clone(), q, reference));
+        }
+        let out = live.step(&model, &q, &reference, 1e-3);
+        let _ = sim.step(&out.inputs, &ext);
+    }
+    // Each call starts from a recorded case: the copy back costs `dob_state_copy` (below).
+    let n = cases.len();
     g.bench_function("dob_controller_call", |b| {
+        b.iter_custom(|iters| {
+            let mut ctrl = cases[0].0.clone();
+            let t0 = Instant::now();
+            for i in 0..iters {
+                let (c, q, reference) = &cases[i as usize % n];
+                ctrl.clone_from(c);
+                black_box(ctrl.step(black_box(&model), black_box(q), reference, 1e-3));
+            }
+            t0.elapsed()
+        })
+    });
+    g.bench_function("dob_state_copy", |b| {
+        b.iter_custom(|iters| {
+            let mut ctrl = cases[0].0.clone();
+            let t0 = Instant::now();
+            for i in 0..iters {
+                ctrl.clone_from(&cases[i as usize % n].0);
+                black_box(&mut ctrl);
+            }
+            t0.elapsed()
+        })
+    });
+    // The same call on a controller whose plant never moves: its integrators wind up until
+    // the mixer saturates on every call (the slow path; what this benchmark measured before).
+    let reference = traj.eval(2.5);
+    g.bench_function("dob_controller_call_saturated", |b| {
         b.iter(|| {
             ctrl.step(
                 black_box(&model),

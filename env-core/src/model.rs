@@ -414,6 +414,8 @@ pub struct Model {
     /// `inertia_link1`, `inertia_link2` and `payload_unit` in [`AxialInertia`] form (DH links
     /// have their CoM on x and principal axes along the frame), for the RNEA's body forces.
     axial: [AxialInertia; 3],
+    /// The mixer's `1/(2d)` and `1/(4γ)` (arm length `d`, yaw moment coefficient `γ`).
+    mixer_inverse: [f64; 2],
 }
 
 impl Model {
@@ -457,6 +459,10 @@ impl Model {
             inertia_link2: l2,
             payload_unit,
             axial,
+            mixer_inverse: [
+                1.0 / (2.0 * config.rotors.arm_length),
+                1.0 / (4.0 * config.rotors.yaw_moment_coeff),
+            ],
             r_b_j1: rot_z(-FRAC_PI_2) * rot_x(-FRAC_PI_2),
             p_b_j1: Vector3::new(0.0, 0.0, -a.l0),
             r_j1_j2: rot_x(FRAC_PI_2),
@@ -475,6 +481,11 @@ impl Model {
     pub fn qms() -> Self {
         // The preset is validated by a unit test; constructing it cannot fail.
         Self::new(PlantConfig::qms()).unwrap_or_else(|e| unreachable!("qms preset invalid: {e}"))
+    }
+
+    /// The mixer's `[1/(2d), 1/(4γ)]` of the rotor geometry.
+    pub(crate) fn mixer_inverse(&self) -> [f64; 2] {
+        self.mixer_inverse
     }
 
     /// Total mass including `payload_kg` (kg).

@@ -371,6 +371,7 @@ impl DobController {
     }
 
     /// The velocity estimates' update and the outer PD of eq. (20).
+    #[inline]
     fn outer(
         &mut self,
         q_meas: &[f64; 8],
@@ -407,6 +408,7 @@ impl DobController {
         self.inner_loops(model, q_meas, qdd_des_zeta, dt)
     }
 
+    #[inline]
     fn inner_loops(
         &mut self,
         model: &Model,
@@ -475,15 +477,100 @@ pub(crate) fn paper_order_velocities(zeta: &[f64; 6], sigma: &[DobChannel; 2]) -
 /// where `ω_b = E η̇` maps the Z-Y-X Euler rates to the body rates: the same power,
 /// `n_b · ω_b = τ_η · η̇`.
 pub fn body_torque(phi: f64, theta: f64, tau_euler: &Vector3<f64>) -> Vector3<f64> {
-    let (sp, cp) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+    body_torque_sc(phi.sin_cos(), theta.sin_cos(), tau_euler)
+}
+
+/// [`body_torque`] from `(sin φ, cos φ)` and `(sin θ, cos θ)` (so that a caller that has
+/// them computes no trigonometry twice).
+#[inline]
+fn body_torque_sc(
+    (sp, cp): (f64, f64),
+    (st, ct): (f64, f64),
+    tau_euler: &Vector3<f64>,
+) -> Vector3<f64> {
+    solve_et_unrolled([sp, cp, st, ct], tau_euler)
+        .unwrap_or_else(|| solve_et_lu([sp, cp, st, ct], tau_euler))
+}
+
+/// `Eᵀ n = τ` by nalgebra's partially pivoted LU (the reference of [`solve_et_unrolled`]);
+/// `τ` itself where `E` is singular.
+fn solve_et_lu([sp, cp, st, ct]: [f64; 4], tau: &Vector3<f64>) -> Vector3<f64> {
     let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
-    e.transpose().lu().solve(tau_euler).unwrap_or(*tau_euler)
+    e.transpose().lu().solve(tau).unwrap_or(*tau)
+}
+
+/// [`solve_et_lu`] written out for this matrix: the same floating-point operations in the same
+/// order — LU with partial pivoting (the first column's pivot is always its leading 1, the
+/// second's `cφ` or `sφ cθ`, whichever is larger), then the unit-lower and upper triangular
+/// solves, multiplications by the structural zeros included, so that even the signs of zeros
+/// agree — without the generic code's loops and permutation bookkeeping. `None` for what it
+/// does not cover (non-finite input, a zero pivot), where the caller takes the LU itself.
+/// Bit for bit the LU's result (tested on random and edge-case inputs).
+#[inline]
+fn solve_et_unrolled([sp, cp, st, ct]: [f64; 4], tau: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let finite = [sp, cp, st, ct, tau.x, tau.y, tau.z]
+        .iter()
+        .all(|v| v.is_finite());
+    // Column 0 of Eᵀ is (1, 0, −sθ): pivot 1 unless |sθ| > 1, which a sine never is.
+    if !finite || st.abs() > 1.0 {
+        return None;
+    }
+    // Eᵀ = [[1, 0, 0], [0, cφ, −sφ], [−sθ, sφ cθ, cφ cθ]].
+    let (a01, a02) = (0.0f64, 0.0f64);
+    let (a11, a12) = (cp, -sp);
+    let (a21, a22) = (sp * ct, cp * ct);
+    // Step 0 (pivot 1.0, its reciprocal 1.0): the multipliers and the trailing update.
+    let inv0 = 1.0f64; // 1/1, exact
+    let (l10, l20) = (0.0 * inv0, -st * inv0);
+    let (a11, a12) = (-a01 * l10 + a11, -a02 * l10 + a12);
+    let (a21, a22) = (-a01 * l20 + a21, -a02 * l20 + a22);
+    let mut b = [tau.x, tau.y, tau.z];
+    // Step 1: the pivot of (a11, a21), the first of equal magnitudes.
+    let swap = a21.abs() > a11.abs();
+    let (l1, l2, l21, u11, u12, u22);
+    if swap {
+        if a21 == 0.0 {
+            return None;
+        }
+        l21 = a11 * (1.0 / a21);
+        u22 = -a22 * l21 + a12;
+        (u11, u12) = (a21, a22);
+        // Rows 1 and 2 of the multipliers and of b trade places.
+        (l1, l2) = (l20, l10);
+        b.swap(1, 2);
+    } else {
+        if a11 == 0.0 {
+            return None;
+        }
+        l21 = a21 * (1.0 / a11);
+        u22 = -a12 * l21 + a22;
+        (u11, u12) = (a11, a12);
+        (l1, l2) = (l10, l20);
+    }
+    // Forward solve with the unit lower factor (`x += y` is `y + x` exactly: IEEE addition
+    // commutes).
+    let b0 = b[0] / 1.0;
+    b[1] += -b0 * l1;
+    b[2] += -b0 * l2;
+    let b1 = b[1] / 1.0;
+    b[2] += -b1 * l21;
+    if u22 == 0.0 {
+        return None;
+    }
+    // Back substitution with U = [[1, 0, 0], [0, u11, u12], [0, 0, u22]].
+    let x2 = b[2] / u22;
+    b[0] += -x2 * 0.0;
+    b[1] += -x2 * u12;
+    let x1 = b[1] / u11;
+    b[0] += -x1 * 0.0;
+    let x0 = b[0] / 1.0;
+    Some(Vector3::new(x0, x1, x2))
 }
 
 /// The σ stages shared by the ζ controllers (DOB and FMRLC): eq. (17) σ references from
 /// `τ_ζ`, the σ DOB loop (gains `kp_sigma`, `kd_sigma` and the σ channels), thrust and body
 /// torques, the mixer and the joint-torque limits. `qdd_des_zeta` is left zero.
+#[inline]
 pub fn sigma_loop_and_mix(
     gains: &DobGains,
     sigma: &mut [DobChannel; 2],
@@ -501,11 +588,18 @@ pub fn sigma_loop_and_mix(
         (cps * tau_zeta[0] + sps * tau_zeta[1]) / fz,
         (sps * tau_zeta[0] - cps * tau_zeta[1]) / fz,
     ];
-    let tilt = sigma_ref[0].hypot(sigma_ref[1]);
-    let tilt_limited = tilt > gains.max_tilt;
-    if tilt_limited {
-        let s = gains.max_tilt / tilt;
-        sigma_ref = sigma_ref.map(|v| v * s);
+    // The tilt limit. `hypot` is within an ulp of the true length and the sum of squares
+    // within a few, so a sum of squares below 0.99·max² proves the limit inactive without the
+    // (slow) `hypot` call; otherwise the test is the exact one it always was.
+    let r2 = sigma_ref[0] * sigma_ref[0] + sigma_ref[1] * sigma_ref[1];
+    let mut tilt_limited = false;
+    if r2.is_nan() || r2 >= 0.99 * gains.max_tilt * gains.max_tilt {
+        let tilt = sigma_ref[0].hypot(sigma_ref[1]);
+        tilt_limited = tilt > gains.max_tilt;
+        if tilt_limited {
+            let s = gains.max_tilt / tilt;
+            sigma_ref = sigma_ref.map(|v| v * s);
+        }
     }
     // σ loop, σ = [θ, φ].
     let sigma_meas = [q_meas[4], q_meas[3]];
@@ -522,11 +616,11 @@ pub fn sigma_loop_and_mix(
         tau_sigma[k] = sigma[k].inner(qdd, dt).0;
     }
     // Thrust and body torques.
-    let (phi, theta) = (q_meas[3], q_meas[4]);
-    let thrust = tau_zeta[2] / (phi.cos() * theta.cos()).max(0.2);
-    let n_b = body_torque(
-        phi,
-        theta,
+    let (sc_phi, sc_theta) = (q_meas[3].sin_cos(), q_meas[4].sin_cos());
+    let thrust = tau_zeta[2] / (sc_phi.1 * sc_theta.1).max(0.2);
+    let n_b = body_torque_sc(
+        sc_phi,
+        sc_theta,
         &Vector3::new(tau_sigma[1], tau_sigma[0], tau_zeta[3]),
     );
     let mixed = mix(model, thrust, &n_b);
@@ -641,6 +735,56 @@ mod tests {
                 (f.x - fx).abs() < 1e-3 * fz && (f.y - fy).abs() < 1e-3 * fz,
                 "{f:?} vs ({fx}, {fy}) at ψ = {psi}"
             );
+        }
+    }
+
+    /// The written-out solve of `Eᵀ n = τ` is the LU's, bit for bit: random attitudes over
+    /// the whole sphere (both pivot choices), random and special torques (zeros of both signs,
+    /// tiny and huge values), and the edges where it hands over to the LU.
+    #[test]
+    fn the_unrolled_euler_solve_is_the_lu_bit_for_bit() {
+        let mut rng = Rng::new(21, 4);
+        let special = [0.0, -0.0, 1e-300, -1e-300, 1e300, 3.5, -2.25];
+        let mut swapped = 0;
+        for k in 0..400_000 {
+            let (phi, theta) = (rng.uniform_in(-3.2, 3.2), rng.uniform_in(-1.6, 1.6));
+            let pick = |rng: &mut Rng, j: usize| {
+                if (k + j) % 5 == 0 {
+                    special[(k / 5 + j) % special.len()]
+                } else {
+                    rng.uniform_in(-2.0, 2.0)
+                }
+            };
+            let tau = Vector3::new(pick(&mut rng, 0), pick(&mut rng, 1), pick(&mut rng, 2));
+            let (sp, cp) = phi.sin_cos();
+            let (st, ct) = theta.sin_cos();
+            swapped += usize::from((sp * ct).abs() > cp.abs());
+            let want = solve_et_lu([sp, cp, st, ct], &tau);
+            let got = body_torque_sc((sp, cp), (st, ct), &tau);
+            for i in 0..3 {
+                assert_eq!(
+                    got[i].to_bits(),
+                    want[i].to_bits(),
+                    "φ {phi}, θ {theta}, τ {tau:?}: {got:?} vs {want:?}"
+                );
+            }
+        }
+        assert!(swapped > 50_000, "{swapped} with the second pivot");
+        // Singular and non-finite inputs: the LU's own answer.
+        for [sp, cp, st, ct] in [
+            [1.0, 0.0, 1.0, 0.0],
+            [0.0, 1.0, 1.0, 0.0],
+            [f64::NAN, 1.0, 0.0, 1.0],
+            [0.0, 1.0, f64::INFINITY, 1.0],
+        ] {
+            let tau = Vector3::new(0.3, -0.2, 0.1);
+            let (got, want) = (
+                body_torque_sc((sp, cp), (st, ct), &tau),
+                solve_et_lu([sp, cp, st, ct], &tau),
+            );
+            for i in 0..3 {
+                assert_eq!(got[i].to_bits(), want[i].to_bits(), "{got:?} vs {want:?}");
+            }
         }
     }
 

@@ -22,13 +22,24 @@ pub struct MixerOutput {
 }
 
 /// Largest `a ∈ [0, 1]` with `lo ≤ base_i + a·dir_i ≤ hi` for every rotor.
+///
+/// A rotor whose room `r` (to the limit it moves towards) covers its whole step, `|r| ≥
+/// |dir_i|` with the same sign, allows `r/dir_i ≥ 1` — also after rounding, which is monotone
+/// — so it cannot lower `a` below 1 and its division is skipped: the same bits, and in the
+/// common unsaturated case no division at all.
 fn max_scale(base: &[f64; 4], dir: &[f64; 4], lo: f64, hi: f64) -> f64 {
     let mut a: f64 = 1.0;
     for i in 0..4 {
         if dir[i] > 0.0 {
-            a = a.min((hi - base[i]) / dir[i]);
+            let room = hi - base[i];
+            if room < dir[i] {
+                a = a.min(room / dir[i]);
+            }
         } else if dir[i] < 0.0 {
-            a = a.min((lo - base[i]) / dir[i]);
+            let room = lo - base[i];
+            if room > dir[i] {
+                a = a.min(room / dir[i]);
+            }
         }
     }
     a.max(0.0)
@@ -38,8 +49,7 @@ fn max_scale(base: &[f64; 4], dir: &[f64; 4], lo: f64, hi: f64) -> f64 {
 pub fn mix(model: &Model, thrust: f64, torque_body: &Vector3<f64>) -> MixerOutput {
     let r = &model.config.rotors;
     let (lo, hi) = (r.thrust_min, r.thrust_max);
-    let kd = 1.0 / (2.0 * r.arm_length);
-    let kg = 1.0 / (4.0 * r.yaw_moment_coeff);
+    let [kd, kg] = model.mixer_inverse();
     let finite = torque_body.iter().all(|v| v.is_finite());
     let (nx, ny, nz) = if finite {
         (torque_body.x, torque_body.y, torque_body.z)
@@ -56,8 +66,15 @@ pub fn mix(model: &Model, thrust: f64, torque_body: &Vector3<f64>) -> MixerOutpu
     let mut saturated = !thrust.is_finite() || !finite;
 
     // Roll/pitch first: shift the collective so that they fit, scale them if they cannot.
-    let rp_min = rp.iter().copied().fold(f64::INFINITY, f64::min);
-    let rp_max = rp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    // The torques are finite here, so plain comparisons (no NaN handling) do.
+    let rp_min = rp
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, |m, v| if v < m { v } else { m });
+    let rp_max = rp
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, |m, v| if v > m { v } else { m });
     let (collective, rp_scale) = if rp_max - rp_min <= hi - lo {
         let c = t4.clamp(lo - rp_min, hi - rp_max);
         (c, 1.0)
