@@ -256,6 +256,12 @@ def recipe_of(spec: str) -> str | None:
 RATIO_FLOOR_MM = 0.5
 
 
+# The analytic controller a recipe of an action mode is measured against where the report has
+# it (else the 1 kHz DOB): a motor-level policy against the whole DOB run at its own rate on
+# the same observations (issue #12 item 1).
+MODE_REFERENCE = {"motor": "dob:motor"}
+
+
 def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
     """Per recipe (learned policies grouped by :func:`recipe_of`, in order of appearance):
     the seeds' mean and worst success and steady-state error, and their training wall time;
@@ -268,11 +274,13 @@ def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
         name = recipe_of(r["spec"])
         if name is not None:
             groups.setdefault(name, []).append(r)
-    dob = next((r for r in report["policies"] if r["spec"] == "dob"), None)
+    by_spec = {r["spec"]: r for r in report["policies"]}
     trans = report.get("transient") or {}
     sweeps = report.get("sweeps") or {}
     out = []
     for name, rows in groups.items():
+        ref_spec = MODE_REFERENCE.get(rows[0]["action_mode"], "dob")
+        dob = by_spec.get(ref_spec) or by_spec.get("dob")
         succ = [r["success_rate"] for r in rows]
         err = [r["steady_pos_err_mm_mean"] for r in rows]
         minutes = [r["train_minutes"] for r in rows if r.get("train_minutes") is not None]
@@ -288,6 +296,7 @@ def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
             "train_minutes_max": float(np.max(minutes)) if minutes else None,
         }
         if dob is not None:
+            g["reference"] = dob["spec"]
             base = dob["steady_pos_err_mm_mean"]
             if base >= RATIO_FLOOR_MM:
                 ratio = [e / base for e in err]
@@ -358,10 +367,11 @@ def recipe_table(report: dict[str, Any]) -> str:
             f"{r['steady_pos_err_mm_mean']:.2f} ({r['steady_pos_err_mm_worst']:.2f})",
         ]
         if vs:
+            of = "" if r.get("reference", "dob") == "dob" else f" of `{r['reference']}`"
             if "vs_dob_err_mean" in r:
-                cells.append(f"{r['vs_dob_err_mean']:.2f}× ({r['vs_dob_err_worst']:.2f}×)")
+                cells.append(f"{r['vs_dob_err_mean']:.2f}× ({r['vs_dob_err_worst']:.2f}×){of}")
             elif "vs_dob_err_excess_mean" in r:
-                cells.append(f"{r['vs_dob_err_excess_mean']:+.2f} mm ({r['vs_dob_err_excess_worst']:+.2f} mm)")
+                cells.append(f"{r['vs_dob_err_excess_mean']:+.2f} mm ({r['vs_dob_err_excess_worst']:+.2f} mm){of}")
             else:
                 cells.append("–")
         for k in kinds:

@@ -19,10 +19,12 @@ policy whatever its action mode or controller, and never an episode any training
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import re
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -182,8 +184,33 @@ class Rollout:
     predict_obs: np.ndarray | None = field(repr=False, default=None)
 
 
+@contextlib.contextmanager
+def one_torch_thread(policy: Policy) -> Iterator[None]:
+    """Runs a learned policy's ``predict`` on one torch thread, then restores the count.
+
+    For these small networks one thread is as fast as two on an idle machine and many times
+    faster on a busy one (a 40-episode Track-v1 rollout beside a training run: 6 s against
+    113 s at torch's default of one thread per core); the actions are the same bits."""
+    if policy.model is None:
+        yield
+        return
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def rollout(policy: Policy, episodes: int, seed: int, overrides: dict[str, Any] | None = None) -> Rollout:
     """Runs the first episode of ``episodes`` envs with ``policy`` to its end."""
+    with one_torch_thread(policy):
+        return _rollout(policy, episodes, seed, overrides)
+
+
+def _rollout(policy: Policy, episodes: int, seed: int, overrides: dict[str, Any] | None) -> Rollout:
     from quadmanip.env import EPISODE_FIELDS, TERMINATION_REASONS
 
     venv = policy.make_env(episodes, seed, overrides)
@@ -257,17 +284,11 @@ def compute_cost(policy: Policy, run: Rollout, calls: int = 2000) -> dict[str, A
     cost = json.loads(run.native.reference_cost_json(0, calls))
     inner_us = cost["inner_calls"] * cost["inner_call_ns"] / 1e3
     if policy.model is not None:
-        import torch
-
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
-            obs = run.predict_obs
+        obs = run.predict_obs
+        with one_torch_thread(policy):
             decision_us = 1e6 * median_block_time(
                 lambda: policy.model.predict(obs, deterministic=True), max(calls // 10, 50)
             )
-        finally:
-            torch.set_num_threads(threads)
         what = "SB3 predict() on one observation"
     else:
         decision_us = cost["decision_ns"] / 1e3

@@ -299,3 +299,13 @@ def test_training_seeds_are_grouped_by_recipe_with_mean_and_worst():
     assert "vs_dob_err_mean" not in m and m["vs_dob_err_excess_worst"] == pytest.approx(5.9)
     assert m["sweep_err_vs_dob_worst"] == pytest.approx(1.0)  # 2.0 / 2.0 at the first value
     assert "| +4.90 mm (+5.90 mm) |" in recipe_table(rep)
+    # A motor-level recipe is measured against the DOB run at the agent's rate in motor mode
+    # (`dob:motor`) where the report has it, and the table says so; the others keep the DOB.
+    rep["policies"].append(row("dob:motor", "motor", 1.0, 0.8, None))
+    sweeps_ref = {"success_rate": [1.0, 1.0], "steady_pos_err_mm_mean": [1.0, 1.0]}
+    rep["sweeps"]["payload_kg"]["dob:motor"] = sweeps_ref
+    m, other = recipes(rep)
+    assert m["reference"] == "dob:motor" and other["reference"] == "dob"
+    assert (m["vs_dob_err_mean"], m["vs_dob_err_worst"]) == (pytest.approx(6.25), pytest.approx(7.5))
+    assert m["sweep_err_vs_dob_worst"] == pytest.approx(6.0)
+    assert "| 6.25× (7.50×) of `dob:motor` |" in recipe_table(rep)

@@ -34,3 +34,25 @@ def test_a_shipped_model_is_complete_small_and_acts(model):
     policy = Policy(str(model.relative_to(ROOT)), task, {})
     run = rollout(policy, 2, 0, {"episode_seconds": 1.0})
     assert run.pos_err.shape == (50, 2) and np.isfinite(run.pos_err).all()  # 1 s at 50 Hz, no failure
+
+
+def test_rollouts_predict_on_one_torch_thread_and_restore_the_count():
+    import torch
+
+    from baselines import policies
+
+    policy = policies.Policy("models/reach-dob-scratch", "Reach-v1", {})
+    seen = []
+    act = policy.act
+    policy.act = lambda venv, obs: (seen.append(torch.get_num_threads()), act(venv, obs))[1]  # type: ignore[method-assign]
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        policies.rollout(policy, 2, 0, {"episode_seconds": 0.1})
+        assert seen and set(seen) == {1}
+        assert torch.get_num_threads() == 2
+        with pytest.raises(RuntimeError), policies.one_torch_thread(policy):
+            raise RuntimeError
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -310,3 +310,67 @@ fn fine_error_entries_are_tanh_of_the_goal_errors() {
         "{e}"
     );
 }
+
+/// `observation.heading_frame`: the horizontal goal error and velocity rotated by −ψ — a
+/// rotation, so turning them back by the observed `sin_psi, cos_psi` gives the world-frame
+/// entries — then, with the fine scale, `tanh` of the error; everything before unchanged.
+#[test]
+fn heading_frame_entries_are_the_world_ones_turned_by_minus_psi() {
+    use quadmanip_core::env::{FINE_HEADING_ENTRIES, HEADING_ENTRIES};
+    let mut plain = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
+    plain.observation.fine_error_scale = Some([0.02, 0.05]);
+    let mut head = plain.clone();
+    head.observation.heading_frame = true;
+    let n = 4;
+    let mut a = batch(plain, n, 8);
+    let mut b = batch(head.clone(), n, 8);
+    let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+    assert_eq!(db, da + 6);
+    let names: Vec<&str> = HEADING_ENTRIES
+        .iter()
+        .chain(FINE_HEADING_ENTRIES.iter())
+        .copied()
+        .collect();
+    assert_eq!(b.spec().obs_names[da..], names);
+    assert_eq!(b.spec().obs_low[da + 4..], [-1.0; 2]);
+    let at = |name: &str| a.spec().obs_names.iter().position(|n| n == name).unwrap();
+    let (sp, cp, ex, ey, vx, vy) = (
+        at("sin_psi"),
+        at("cos_psi"),
+        at("dX_goal_q"),
+        at("dY_goal_q"),
+        at("vX"),
+        at("vY"),
+    );
+    let mut yaws = Vec::new();
+    for _ in 0..150 {
+        let r = a.reference_actions().to_vec();
+        a.step(&r).unwrap();
+        b.step(&r).unwrap();
+        for i in 0..n {
+            let oa = &a.observations()[i * da..(i + 1) * da];
+            let ob = &b.observations()[i * db..(i + 1) * db];
+            assert_eq!(oa, &ob[..da]);
+            let f = |k: usize| f64::from(ob[k]);
+            let (s, c) = (f(sp), f(cp));
+            yaws.push(s.atan2(c));
+            let h = &ob[da..];
+            let g = |k: usize| f64::from(h[k]);
+            for (hx, hy, wx, wy) in [(0, 1, ex, ey), (2, 3, vx, vy)] {
+                let scale = 1.0 + f(wx).abs() + f(wy).abs();
+                assert!((c * g(hx) - s * g(hy) - f(wx)).abs() < 1e-5 * scale);
+                assert!((s * g(hx) + c * g(hy) - f(wy)).abs() < 1e-5 * scale);
+            }
+            for k in 0..2 {
+                assert!((f64::tanh(g(k) / 0.02) - g(4 + k)).abs() < 1e-5);
+            }
+        }
+    }
+    // The episodes start at any yaw: the test turns the entries through a real rotation.
+    assert!(yaws.iter().any(|y| y.abs() > 1.0), "{yaws:?}");
+    // Without the fine scale the two `fine_h_*` entries are not there.
+    head.observation.fine_error_scale = None;
+    let c = batch(head, 1, 8);
+    let base = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
+    assert_eq!(c.spec().obs_dim, batch(base, 1, 8).spec().obs_dim + 4);
+}

@@ -381,6 +381,13 @@ pub struct ObservationConfig {
     /// `fine_<name>`: the last centimetres at full resolution, where the raw errors (and a
     /// running normalisation of them) are nearly zero.
     pub fine_error_scale: Option<[f64; 2]>,
+    /// Appends, after the `fine_*` entries, the horizontal ζ-space goal error and velocity
+    /// rotated into the heading frame (by −ψ, [`HEADING_ENTRIES`](super::HEADING_ENTRIES)),
+    /// and with `fine_error_scale` also `tanh` of that error: in this frame a horizontal
+    /// error maps onto pitch and roll without the product with `sin ψ, cos ψ` that a learner
+    /// commanding body torques would otherwise have to learn (default off).
+    #[serde(default)]
+    pub heading_frame: bool,
 }
 
 impl EnvConfig {

@@ -54,7 +54,10 @@ pub use config::{
 };
 pub use reference::ReferenceCost;
 pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
-pub use spec::{EnvSpec, FINE_ERROR_ENTRIES, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry};
+pub use spec::{
+    EnvSpec, FINE_ERROR_ENTRIES, FINE_HEADING_ENTRIES, HEADING_ENTRIES, OBS_BASE, OBS_BASE_NAMES,
+    OBS_LAYOUT, ObsEntry,
+};
 pub use stats::EpisodeStats;
 pub use termination::Termination;
 
@@ -153,8 +156,15 @@ impl EnvShared {
         .collect();
         let mut obs_names: Vec<String> = OBS_BASE_NAMES.iter().map(|s| s.to_string()).collect();
         obs_names.extend(action_names.iter().map(|a| format!("prev_{a}")));
-        if config.observation.fine_error_scale.is_some() {
+        let fine = config.observation.fine_error_scale.is_some();
+        if fine {
             obs_names.extend(FINE_ERROR_ENTRIES.iter().map(|(n, _)| format!("fine_{n}")));
+        }
+        if config.observation.heading_frame {
+            obs_names.extend(HEADING_ENTRIES.iter().map(|n| n.to_string()));
+            if fine {
+                obs_names.extend(FINE_HEADING_ENTRIES.iter().map(|n| n.to_string()));
+            }
         }
         let (obs_low, obs_high) = observation_bounds(&config, act_dim);
         let dt = 1.0 / config.physics_hz;
@@ -855,9 +865,15 @@ impl Env {
             goal_zeta: self.goal_zeta(),
         };
         spec::write_observation(&m, &self.data.prev_action[..sh.spec.act_dim], obs);
-        if let Some(scale) = sh.config.observation.fine_error_scale {
-            let (head, tail) = obs.split_at_mut(OBS_BASE + sh.spec.act_dim);
+        let fine = sh.config.observation.fine_error_scale;
+        let mut end = OBS_BASE + sh.spec.act_dim;
+        if let Some(scale) = fine {
+            let (head, tail) = obs.split_at_mut(end);
             spec::write_fine_errors(scale, head, tail);
+            end += FINE_ERROR_ENTRIES.len();
+        }
+        if sh.config.observation.heading_frame {
+            spec::write_heading(&m, fine, &mut obs[end..]);
         }
     }
 }

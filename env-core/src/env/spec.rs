@@ -357,6 +357,36 @@ pub(super) fn write_fine_errors(scale: [f64; 2], obs: &[f32], out: &mut [f32]) {
     }
 }
 
+/// The entries of `observation.heading_frame`, in their order: the horizontal ζ-space goal
+/// error `(dX_goal_q, dY_goal_q)` and velocity `(vX, vY)` rotated by −ψ (the measured yaw)
+/// into the heading frame, in which ZYX roll and pitch act. With `fine_error_scale` the two
+/// `fine_h_*` entries follow.
+pub const HEADING_ENTRIES: [&str; 4] = ["h_dX_goal_q", "h_dY_goal_q", "h_vX", "h_vY"];
+
+/// `tanh(e/s_p)` of the heading-frame goal error (after [`HEADING_ENTRIES`]).
+pub const FINE_HEADING_ENTRIES: [&str; 2] = ["fine_h_dX_goal_q", "fine_h_dY_goal_q"];
+
+/// Writes the heading-frame entries from the measurement: [`HEADING_ENTRIES`], then with a
+/// fine scale [`FINE_HEADING_ENTRIES`].
+pub(super) fn write_heading(m: &Measured, fine: Option<[f64; 2]>, out: &mut [f32]) {
+    let (s, c) = m.q[5].sin_cos();
+    let ex = m.goal_zeta[0] - m.q[0];
+    let ey = m.goal_zeta[1] - m.q[1];
+    let h = [
+        c * ex + s * ey,
+        -s * ex + c * ey,
+        c * m.v[0] + s * m.v[1],
+        -s * m.v[0] + c * m.v[1],
+    ];
+    for (dst, v) in out.iter_mut().zip(h) {
+        *dst = v as f32;
+    }
+    if let Some([sp, _]) = fine {
+        out[4] = (h[0] / sp).tanh() as f32;
+        out[5] = (h[1] / sp).tanh() as f32;
+    }
+}
+
 /// Names of the observation entries before the previous action (from [`OBS_LAYOUT`]).
 pub const OBS_BASE_NAMES: [&str; OBS_BASE] = {
     let mut names = [""; OBS_BASE];
@@ -424,12 +454,21 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             (lo as f32, hi as f32)
         })
         .unzip();
-    let extra = act_dim
-        + cfg
-            .observation
-            .fine_error_scale
-            .map_or(0, |_| FINE_ERROR_ENTRIES.len());
+    let o = &cfg.observation;
+    let fine = o.fine_error_scale.is_some();
+    let extra = act_dim + if fine { FINE_ERROR_ENTRIES.len() } else { 0 };
     low.extend(std::iter::repeat_n(-1.0, extra));
     high.extend(std::iter::repeat_n(1.0, extra));
+    if o.heading_frame {
+        // As `dX_goal_q` and `vX`.
+        let reach = REACH(&b) as f32;
+        let speed = SPEED(&b) as f32;
+        low.extend([-reach, -reach, -speed, -speed]);
+        high.extend([reach, reach, speed, speed]);
+        if fine {
+            low.extend([-1.0; 2]);
+            high.extend([1.0; 2]);
+        }
+    }
     (low, high)
 }
