@@ -59,13 +59,14 @@ benchmark: python
 		--policy models/reach-dob --policy models/reach-dob-seed1 --policy models/reach-dob-seed2 \
 		--policy models/reach-dob-scratch --policy models/reach-dob-scratch-seed1 --policy models/reach-dob-scratch-seed2 \
 		--policy models/reach-residual --policy models/reach-residual-seed1 --policy models/reach-residual-seed2 \
-		--policy dob --policy dob:dob --policy fmrlc \
+		--policy models/reach-motor --policy models/reach-motor-seed1 --policy models/reach-motor-seed2 \
+		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc \
 		--out $(RESULTS)/benchmark/reach --readme docs/benchmark.md --readme README.md
 	$(VPY) -m baselines.benchmark --task PickPlace-v1 --suite standard --sweep-episodes 16 \
 		--policy models/pickplace-residual --policy models/pickplace-residual-seed1 --policy models/pickplace-residual-seed2 \
 		--policy dob --policy dob:dob \
 		--out $(RESULTS)/benchmark/pickplace --readme docs/benchmark.md --readme README.md
-	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 --no-sweeps \
+	$(VPY) -m baselines.benchmark --task Track-v1 --suite standard --episodes 40 --sweep-episodes 8 \
 		--policy models/track-residual --policy models/track-residual-seed1 --policy models/track-residual-seed2 \
 		--policy dob --policy dob:dob --policy dob:motor --policy fmrlc \
 		--out $(RESULTS)/benchmark/track --readme docs/benchmark.md --readme README.md
