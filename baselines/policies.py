@@ -189,8 +189,8 @@ def one_torch_thread(policy: Policy) -> Iterator[None]:
     """Runs a learned policy's ``predict`` on one torch thread, then restores the count.
 
     For these small networks one thread is as fast as two on an idle machine and many times
-    faster on a busy one (a 40-episode Track-v1 rollout beside a training run: 6 s against
-    113 s at torch's default of one thread per core); the actions are the same bits."""
+    faster on a busy one, where torch's default of one thread per core contends with the
+    other work; the actions are the same bits."""
     if policy.model is None:
         yield
         return
