@@ -149,7 +149,9 @@ class Policy:
             from stable_baselines3.common.vec_env import VecNormalize
 
             live = self.vecnorm_live
-            venv = VecNormalize(venv, training=False, norm_obs=True, norm_reward=False, clip_obs=live.clip_obs)
+            # The training run's own class (PassthroughVecNormalize keeps its raw entries).
+            venv = type(live)(venv, training=False, norm_obs=True, norm_reward=False, clip_obs=live.clip_obs)
+            venv.passthrough = list(getattr(live, "passthrough", []))
             venv.obs_rms = copy.deepcopy(live.obs_rms)
             venv.epsilon = live.epsilon
         return venv

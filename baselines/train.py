@@ -175,6 +175,7 @@ def run(args: argparse.Namespace) -> int:
     normalize = bool(hp.pop("normalize", True))
     stagger = hp.pop("stagger", None)
     norm_reward = bool(hp.pop("norm_reward", True))
+    passthrough = hp.pop("normalize_passthrough", [])
     env_cfg = {**hp.pop("env", {}), **cli_env}
     if env_cfg.get("seed_stream", "train") != "train":
         raise UsageError(
@@ -248,9 +249,18 @@ def run(args: argparse.Namespace) -> int:
             venv = VecNormalize.load(str(resume_from[1]), venv)
             venv.training = True
         else:
-            venv = VecNormalize(
+            from .normalize import PassthroughVecNormalize, passthrough_index
+
+            try:
+                raw = passthrough_index(list(venv.unwrapped._spec["obs_names"]), passthrough)
+            except ValueError as e:
+                raise UsageError(f"--hyperparams: normalize_passthrough: {e}") from None
+            venv = PassthroughVecNormalize(
                 venv, norm_obs=True, norm_reward=norm_reward, clip_obs=10.0, gamma=hp.get("gamma", 0.99)
             )
+            venv.passthrough = raw
+    elif passthrough:
+        raise UsageError("--hyperparams: normalize_passthrough needs normalize = true")
 
     out.mkdir(parents=True, exist_ok=True)
     spec = venv.unwrapped._spec
@@ -263,6 +273,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "variant": args.variant,
         "normalize": normalize,
+        "normalize_passthrough": passthrough,
         "stagger": stagger,
         "remote": args.remote,
         "env_config": env_cfg,

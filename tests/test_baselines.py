@@ -35,6 +35,11 @@ def cli(module: str, *args: str, timeout: float = 600) -> subprocess.CompletedPr
         ("train", ["--num-envs", "0", "--out", "{tmp}/x"], "--num-envs: must be >= 1"),
         ("train", ["--set", '{"reach": {"pos_tolx": 1}}', "--out", "{tmp}/x"], "reach.pos_tolx"),
         ("train", ["--remote", "127.0.0.1:1", "--out", "{tmp}/x"], "--remote 127.0.0.1:1"),
+        (
+            "train",
+            ["--hyperparams", "{tmp}/pt.toml", "--timesteps", "64", "--out", "{tmp}/x"],
+            "normalize_passthrough: 'int_*' matches no observation entry",
+        ),
         ("evaluate", ["--task", "quadmanip/Nope-v0"], "--task: unknown task 'quadmanip/Nope-v0'"),
         (
             "evaluate",
@@ -48,6 +53,8 @@ def cli(module: str, *args: str, timeout: float = 600) -> subprocess.CompletedPr
     ],
 )
 def test_argument_errors_are_named(tmp_path, module, args, needle):
+    # Without `observation.error_integral` there are no `int_*` entries to pass through.
+    (tmp_path / "pt.toml").write_text('[ppo.default]\nnormalize_passthrough = ["int_*"]\n')
     r = cli(module, *[a.replace("{tmp}", str(tmp_path)) for a in args])
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr, r.stderr

@@ -1,5 +1,5 @@
 //! Single-thread micro-benchmarks of the simulator issue: one RK4 physics step (four
-//! evaluations of the exact floating-base dynamics) and one DOB controller call.
+//! evaluations of the exact floating-base dynamics) and one DOB or FMRLC controller call.
 
 #![allow(clippy::unwrap_used)]
 
@@ -10,7 +10,9 @@ use std::time::Instant;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadmanip_core::Model;
-use quadmanip_core::control::{DobController, DobGains, ZetaTrajectory};
+use quadmanip_core::control::{
+    DobController, DobGains, DobOutput, FmrlcController, FmrlcGains, ZetaTrajectory,
+};
 use quadmanip_core::dynamics::{GenVec, Inputs, State, Wrench, crba, rk4_step, state_derivative};
 use quadmanip_core::sim::{Sim, SimConfig};
 
@@ -98,46 +100,15 @@ fn bench(c: &mut Criterion) {
         0.0,
         5.0,
     );
-    // The call on the states of a real closed loop: the DOB flying the plant along the
-    // quintic at 1 kHz, a case every 25 ms (controller, measurement, reference).
-    let mut sim = Sim::new(Arc::new(Model::qms()), SimConfig::default(), x).unwrap();
+    // The calls of a real closed loop: the controller flying the plant along the quintic at
+    // 1 kHz for 5 s, its measurements and references recorded; the benchmark replays them in
+    // order from the controller's first state, which reproduces the loop's outputs bit for
+    // bit (checked here), so that no per-call copy of the controller enters the timing.
     let q0 = x.q_paper();
-    let mut live = DobController::new(DobGains::tuned(), &model, &q0, 0.0).unwrap();
-    let mut cases = Vec::new();
-    for k in 0..5000 {
-        let q = sim.state().q_paper();
-        let reference = traj.eval(k as f64 * 1e-3);
-        if k % 25 == 0 {
-            cases.push((live.clone(), q, reference));
-        }
-        let out = live.step(&model, &q, &reference, 1e-3);
-        let _ = sim.step(&out.inputs, &ext);
-    }
-    // Each call starts from a recorded case: the copy back costs `dob_state_copy` (below).
-    let n = cases.len();
-    g.bench_function("dob_controller_call", |b| {
-        b.iter_custom(|iters| {
-            let mut ctrl = cases[0].0.clone();
-            let t0 = Instant::now();
-            for i in 0..iters {
-                let (c, q, reference) = &cases[i as usize % n];
-                ctrl.clone_from(c);
-                black_box(ctrl.step(black_box(&model), black_box(q), reference, 1e-3));
-            }
-            t0.elapsed()
-        })
-    });
-    g.bench_function("dob_state_copy", |b| {
-        b.iter_custom(|iters| {
-            let mut ctrl = cases[0].0.clone();
-            let t0 = Instant::now();
-            for i in 0..iters {
-                ctrl.clone_from(&cases[i as usize % n].0);
-                black_box(&mut ctrl);
-            }
-            t0.elapsed()
-        })
-    });
+    let dob = DobController::new(DobGains::tuned(), &model, &q0, 0.0).unwrap();
+    let fmrlc = FmrlcController::new(FmrlcGains::qms(), &model, &q0).unwrap();
+    bench_replay(&mut g, "dob_controller_call", &model, x, &traj, dob);
+    bench_replay(&mut g, "fmrlc_controller_call", &model, x, &traj, fmrlc);
     // The same call on a controller whose plant never moves: its integrators wind up until
     // the mixer saturates on every call (the slow path; what this benchmark measured before).
     let reference = traj.eval(2.5);
@@ -153,6 +124,77 @@ fn bench(c: &mut Criterion) {
     });
     let _ = GenVec::zeros();
     g.finish();
+}
+
+/// A ζ controller as the env calls it at 1 kHz.
+trait Call: Clone {
+    fn call(&mut self, model: &Model, q: &[f64; 8], reference: &Reference) -> DobOutput;
+}
+
+type Reference = ([f64; 6], [f64; 6], [f64; 6]);
+
+impl Call for DobController {
+    #[inline]
+    fn call(&mut self, model: &Model, q: &[f64; 8], reference: &Reference) -> DobOutput {
+        self.step(model, q, reference, 1e-3)
+    }
+}
+
+impl Call for FmrlcController {
+    #[inline]
+    fn call(&mut self, model: &Model, q: &[f64; 8], reference: &Reference) -> DobOutput {
+        self.step(model, q, reference, 1e-3)
+    }
+}
+
+/// Records `first` flying the plant from `x` along `traj` (5000 calls), checks that a replay
+/// of the recorded measurements gives the same outputs bit for bit, and times the replay.
+fn bench_replay<C: Call>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    model: &Model,
+    x: State,
+    traj: &ZetaTrajectory,
+    first: C,
+) {
+    let ext = Wrench::default();
+    let mut sim = Sim::new(Arc::new(model.clone()), SimConfig::default(), x).unwrap();
+    let mut live = first.clone();
+    let mut calls = Vec::new();
+    let mut outputs = Vec::new();
+    for k in 0..5000 {
+        let q = sim.state().q_paper();
+        let reference = traj.eval(k as f64 * 1e-3);
+        let out = live.call(model, &q, &reference);
+        let _ = sim.step(&out.inputs, &ext);
+        calls.push((q, reference));
+        outputs.push(out);
+    }
+    let mut replay = first.clone();
+    for ((q, r), want) in calls.iter().zip(&outputs) {
+        assert_eq!(
+            replay.call(model, q, r),
+            *want,
+            "{name}: the replay left the loop"
+        );
+    }
+    let n = calls.len();
+    g.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let mut ctrl = first.clone();
+            let t0 = Instant::now();
+            for i in 0..iters as usize {
+                if i % n == 0 {
+                    ctrl.clone_from(&first); // once per 5000 calls
+                }
+                let (q, r) = &calls[i % n];
+                // By reference: a by-value `black_box` would add a copy of the output.
+                let out = ctrl.call(black_box(model), black_box(q), r);
+                black_box(&out);
+            }
+            t0.elapsed()
+        })
+    });
 }
 
 criterion_group!(benches, bench);

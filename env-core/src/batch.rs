@@ -101,7 +101,7 @@ pub const MAX_ENVS: usize = 1 << 20;
 /// The first bytes of [`Batch::state`].
 const STATE_MAGIC: &[u8; 8] = b"QMSTATE\0";
 /// The layout of [`Batch::state`]'s payload: bumped whenever what it holds changes.
-const STATE_FORMAT: u32 = 1;
+const STATE_FORMAT: u32 = 2;
 
 /// What [`Batch::state`] holds (postcard-encoded after the magic, format and checksum).
 #[derive(Serialize, Deserialize)]
@@ -695,17 +695,20 @@ mod tests {
 
     #[test]
     fn every_task_fits_in_4_kib_per_env() {
+        let mut largest = (0, String::new());
         for task in TaskKind::ALL {
             for mode in ActionMode::ALL {
                 let b = Batch::new(EnvConfig::new(task, mode), 2, 0, AutoReset::NextStep, None)
                     .unwrap();
-                assert!(
-                    b.bytes_per_env() < 4096,
-                    "{task} {mode}: {}",
-                    b.bytes_per_env()
-                );
+                let bytes = b.bytes_per_env();
+                assert!(bytes < 4096, "{task} {mode}: {bytes}");
+                if bytes > largest.0 {
+                    largest = (bytes, format!("{task} {mode}"));
+                }
             }
         }
+        // `cargo test -p quadmanip-core --lib 4_kib -- --nocapture` shows the margin.
+        eprintln!("largest: {} bytes per env ({})", largest.0, largest.1);
     }
 
     #[test]

@@ -374,3 +374,147 @@ fn heading_frame_entries_are_the_world_ones_turned_by_minus_psi() {
     let base = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
     assert_eq!(c.spec().obs_dim, batch(base, 1, 8).spec().obs_dim + 4);
 }
+
+/// `observation.error_integral`: each step adds the step's observed ζ goal error times the
+/// agent step while the ζ position error is inside the band (nothing outside), held within
+/// `±scale`, observed as `integral/scale`; zero after every reset; with `heading_frame` it
+/// integrates the heading-frame pair; carried bit for bit by a saved state.
+#[test]
+fn the_error_integral_sums_the_observed_goal_error_inside_the_band() {
+    for heading in [false, true] {
+        error_integral_case(heading);
+    }
+}
+
+fn error_integral_case(heading: bool) {
+    use quadmanip_core::env::{ErrorIntegral, INTEGRAL_ENTRIES, INTEGRAL_HEADING_NAMES};
+    let mut plain = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
+    plain.observation.heading_frame = heading;
+    plain.episode_seconds = 4.0; // so that the run crosses resets
+    let mut cfg = plain.clone();
+    let (sp, sa, band) = (0.004, 0.01, 0.05);
+    cfg.observation.error_integral = Some(ErrorIntegral {
+        scale: [sp, sa],
+        band,
+    });
+    let n = 4;
+    let mut a = batch(plain, n, 5);
+    let mut b = batch(cfg.clone(), n, 5);
+    let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+    assert_eq!(db, da + 6);
+    let mut names: Vec<&str> = INTEGRAL_ENTRIES.iter().map(|(n, _)| *n).collect();
+    if heading {
+        names[..2].copy_from_slice(&INTEGRAL_HEADING_NAMES);
+    }
+    assert_eq!(b.spec().obs_names[da..], names);
+    assert_eq!(b.spec().obs_low[da..], [-1.0; 6]);
+    assert_eq!(b.spec().obs_high[da..], [1.0; 6]);
+    let at = |name: &str| a.spec().obs_names.iter().position(|n| n == name).unwrap();
+    let (ex, ey) = if heading {
+        ("h_dX_goal_q", "h_dY_goal_q")
+    } else {
+        ("dX_goal_q", "dY_goal_q")
+    };
+    let errs: Vec<usize> = [
+        ex,
+        ey,
+        "dZ_goal_q",
+        "dpsi_goal_q",
+        "dtheta1_goal_q",
+        "dtheta2_goal_q",
+    ]
+    .iter()
+    .map(|n| at(n))
+    .collect();
+    let dt = a.spec().control_dt;
+    let scale = |k: usize| if INTEGRAL_ENTRIES[k].1 { sp } else { sa };
+    let (mut inside, mut outside, mut held, mut resets) = (0, 0, 0, 0);
+    let mut prev: Vec<f32> = b.observations().to_vec();
+    assert!(prev.chunks(db).all(|o| o[da..].iter().all(|v| *v == 0.0)));
+    let mut saved = None;
+    for step in 0..400 {
+        let r = a.reference_actions().to_vec();
+        a.step(&r).unwrap();
+        b.step(&r).unwrap();
+        if step == 150 {
+            saved = Some(b.state());
+        }
+        for i in 0..n {
+            let oa = &a.observations()[i * da..(i + 1) * da];
+            let ob = &b.observations()[i * db..(i + 1) * db];
+            assert_eq!(oa, &ob[..da], "everything before the integral unchanged");
+            if b.was_reset(i) {
+                resets += 1;
+                assert!(ob[da..].iter().all(|v| *v == 0.0), "zero after a reset");
+                continue;
+            }
+            let e: Vec<f64> = errs.iter().map(|&j| f64::from(ob[j])).collect();
+            let ep = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+            if (ep - band).abs() < 1e-5 {
+                continue; // too close to the band's edge to tell from f32 entries
+            }
+            let before = &prev[i * db + da..(i + 1) * db];
+            for k in 0..6 {
+                let s = scale(k);
+                let was = f64::from(before[k]) * s;
+                let want = if ep < band {
+                    (was + e[k] * dt).clamp(-s, s)
+                } else {
+                    was
+                };
+                let got = f64::from(ob[da + k]) * s;
+                assert!(
+                    (got - want).abs() < 1e-6 * s + 1e-5 * e[k].abs() * dt,
+                    "env {i}, step {step}, {}: {got} vs {want}",
+                    INTEGRAL_ENTRIES[k].0
+                );
+                if ep < band && want.abs() == s {
+                    held += 1;
+                }
+            }
+            if ep < band {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        prev.copy_from_slice(b.observations());
+    }
+    // The run exercised every branch: the approach (nothing added), the hold, a bound, resets.
+    assert!(
+        inside > 100 && outside > 100 && held > 0 && resets > 0,
+        "{inside} {outside} {held} {resets}"
+    );
+    // A saved state carries the integral: the same continuation, bit for bit.
+    let saved = saved.unwrap();
+    let mut c = Batch::from_state(&saved, None).unwrap();
+    let mut d = Batch::from_state(&saved, None).unwrap();
+    let zeros = vec![0.0f32; n * c.spec().act_dim];
+    c.step(&zeros).unwrap();
+    d.step(&zeros).unwrap();
+    assert!(
+        c.observations()
+            .iter()
+            .zip(d.observations())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
+    assert!(
+        c.observations()
+            .chunks(db)
+            .any(|o| o[da..].iter().any(|v| *v != 0.0))
+    );
+    for (field, bad) in [
+        (
+            "observation.error_integral.scale[1]",
+            serde_json::json!({"scale": [1.0, 0.0]}),
+        ),
+        (
+            "observation.error_integral.band",
+            serde_json::json!({"scale": [1.0, 1.0], "band": -1.0}),
+        ),
+    ] {
+        let o = serde_json::json!({"observation": {"error_integral": bad}});
+        let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &o).unwrap_err();
+        assert!(e.to_string().contains(field), "{e}");
+    }
+}

@@ -200,6 +200,10 @@ pub struct DobChannel {
     filtered: f64,
     qdot_des: f64,
     qdot_hat: f64,
+    /// The filter coefficient `1 − exp(−g_v·dt)` and the `[g_v, dt]` it belongs to: computed
+    /// again only when either changes, so every call gets the same bits without its `exp`.
+    alpha: f64,
+    alpha_for: [f64; 2],
 }
 
 impl DobChannel {
@@ -212,14 +216,21 @@ impl DobChannel {
             filtered: q,
             qdot_des: tau_dis0 / (g * mn),
             qdot_hat: 0.0,
+            // The coefficient of `[g_v, dt] = [0, 0]`, so that a fresh channel's cache is
+            // already consistent (and compares equal to another fresh one).
+            alpha: 0.0,
+            alpha_for: [0.0; 2],
         }
     }
 
     /// Updates the velocity filter with the measurement `q` and returns `q̇̂`.
     #[inline]
     pub fn estimate_velocity(&mut self, q: f64, dt: f64) -> f64 {
-        let alpha = 1.0 - (-self.gv * dt).exp();
-        let step = alpha * (q - self.filtered);
+        if self.alpha_for != [self.gv, dt] {
+            self.alpha = 1.0 - (-self.gv * dt).exp();
+            self.alpha_for = [self.gv, dt];
+        }
+        let step = self.alpha * (q - self.filtered);
         self.filtered += step;
         self.qdot_hat = step / dt;
         self.qdot_hat

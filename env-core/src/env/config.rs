@@ -388,6 +388,33 @@ pub struct ObservationConfig {
     /// commanding body torques would otherwise have to learn (default off).
     #[serde(default)]
     pub heading_frame: bool,
+    /// Appends, last, the integral of the ζ-space goal error ([`ErrorIntegral`]): what a
+    /// memoryless policy needs to cancel a steady offset (integral action; default off).
+    #[serde(default)]
+    pub error_integral: Option<ErrorIntegral>,
+}
+
+/// `observation.error_integral`: the time integral of the six measured ζ-space goal errors
+/// (`dX_goal_q … dtheta2_goal_q`, the horizontal pair in the heading frame with
+/// `heading_frame`), accumulated at the agent rate only while the ζ position error is inside
+/// `band` (conditional integration: the approach winds nothing up), each held within
+/// `±scale` (anti-windup) and observed as `integral/scale` in `[−1, 1]`. Zero at every reset;
+/// it persists across a task's goal changes (what it integrates is the plant's offset, not
+/// the goal's).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorIntegral {
+    /// `[s_p (m·s), s_a (rad·s)]`: the integral's bound and unit on lengths and angles.
+    pub scale: [f64; 2],
+    /// The ζ position error (m) below which the integral accumulates; default 0.05.
+    #[serde(default = "ErrorIntegral::default_band")]
+    pub band: f64,
+}
+
+impl ErrorIntegral {
+    fn default_band() -> f64 {
+        0.05
+    }
 }
 
 impl EnvConfig {
@@ -702,6 +729,11 @@ impl EnvConfig {
         if let Some(s) = self.observation.fine_error_scale {
             pos("observation.fine_error_scale[0]", s[0])?;
             pos("observation.fine_error_scale[1]", s[1])?;
+        }
+        if let Some(i) = self.observation.error_integral {
+            pos("observation.error_integral.scale[0]", i.scale[0])?;
+            pos("observation.error_integral.scale[1]", i.scale[1])?;
+            pos("observation.error_integral.band", i.band)?;
         }
         if !(0.0..=1.0).contains(&rc.start_at_goal) {
             return Err(Error::config(

@@ -48,15 +48,15 @@ mod stats;
 mod termination;
 
 pub use config::{
-    ActionMode, ActionScaling, EnvConfig, Limits, MAX_ACT, MAX_INPUT_DELAY_S, MAX_LATENCY,
-    MotorCenter, NoiseSettings, ObservationConfig, Randomization, ReferenceConfig, RewardWeights,
-    SeedStream,
+    ActionMode, ActionScaling, EnvConfig, ErrorIntegral, Limits, MAX_ACT, MAX_INPUT_DELAY_S,
+    MAX_LATENCY, MotorCenter, NoiseSettings, ObservationConfig, Randomization, ReferenceConfig,
+    RewardWeights, SeedStream,
 };
 pub use reference::ReferenceCost;
 pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
 pub use spec::{
-    EnvSpec, FINE_ERROR_ENTRIES, FINE_HEADING_ENTRIES, HEADING_ENTRIES, OBS_BASE, OBS_BASE_NAMES,
-    OBS_LAYOUT, ObsEntry,
+    EnvSpec, FINE_ERROR_ENTRIES, FINE_HEADING_ENTRIES, HEADING_ENTRIES, INTEGRAL_ENTRIES,
+    INTEGRAL_HEADING_NAMES, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry,
 };
 pub use stats::EpisodeStats;
 pub use termination::Termination;
@@ -166,6 +166,16 @@ impl EnvShared {
                 obs_names.extend(FINE_HEADING_ENTRIES.iter().map(|n| n.to_string()));
             }
         }
+        if config.observation.error_integral.is_some() {
+            let heading = config.observation.heading_frame;
+            obs_names.extend(INTEGRAL_ENTRIES.iter().enumerate().map(|(k, (n, _))| {
+                match k {
+                    0 | 1 if heading => INTEGRAL_HEADING_NAMES[k],
+                    _ => n,
+                }
+                .to_string()
+            }));
+        }
         let (obs_low, obs_high) = observation_bounds(&config, act_dim);
         let dt = 1.0 / config.physics_hz;
         let substeps = config.substeps();
@@ -260,9 +270,13 @@ pub(crate) struct EnvData {
     delay_head: usize,
     phys_step: u64,
     steps: u64,
-    prev_action: [f64; MAX_ACT],
+    /// The previous action (f32: every action is clipped and rounded to f32 on the way in).
+    prev_action: [f32; MAX_ACT],
+    /// `observation.error_integral`'s integral (m·s, rad·s; zero without it).
+    err_int: [f64; 6],
     latency: usize,
-    queue: [[f64; MAX_ACT]; MAX_LATENCY + 1],
+    /// The latency's action queue (f32, like `prev_action`).
+    queue: [[f32; MAX_ACT]; MAX_LATENCY + 1],
     wind: Vector3<f64>,
     gust: Vector3<f64>,
     task: TaskState,
@@ -324,9 +338,10 @@ impl Env {
                 delay_head: 0,
                 phys_step: 0,
                 steps: 0,
-                prev_action: [0.0; MAX_ACT],
+                prev_action: [0.0f32; MAX_ACT],
+                err_int: [0.0; 6],
                 latency: 0,
-                queue: [[0.0; MAX_ACT]; MAX_LATENCY + 1],
+                queue: [[0.0f32; MAX_ACT]; MAX_LATENCY + 1],
                 wind: Vector3::zeros(),
                 gust: Vector3::zeros(),
                 task,
@@ -466,8 +481,9 @@ impl Env {
         self.data.phys_step = 0;
         self.data.steps = 0;
         self.data.success = false;
-        self.data.prev_action = [0.0; MAX_ACT];
-        self.data.queue = [[0.0; MAX_ACT]; MAX_LATENCY + 1];
+        self.data.prev_action = [0.0f32; MAX_ACT];
+        self.data.err_int = [0.0; 6];
+        self.data.queue = [[0.0f32; MAX_ACT]; MAX_LATENCY + 1];
         self.data.task = task;
         let z0 = x0.q_paper();
         let zeta0 = zeta_of(&z0);
@@ -554,8 +570,9 @@ impl Env {
         // Action latency: the action applied now is the one given `latency` steps ago.
         let applied = if self.data.latency > 0 {
             self.data.queue.copy_within(1..=self.data.latency, 0);
-            self.data.queue[self.data.latency] = a;
-            self.data.queue[0]
+            // Exact: `a` holds f32 values clipped to [−1, 1].
+            self.data.queue[self.data.latency] = a.map(|v| v as f32);
+            self.data.queue[0].map(f64::from)
         } else {
             a
         };
@@ -760,7 +777,8 @@ impl Env {
         let (mut eff, mut smooth) = (0.0, 0.0);
         for k in 0..na {
             eff += a[k] * a[k];
-            smooth += (a[k] - self.data.prev_action[k]) * (a[k] - self.data.prev_action[k]);
+            let prev = f64::from(self.data.prev_action[k]);
+            smooth += (a[k] - prev) * (a[k] - prev);
         }
         terms.pos = -w.pos * pos_err;
         terms.ori = -w.ori * ori_err;
@@ -777,10 +795,11 @@ impl Env {
         }
         let reward = terms.sum();
         self.data.acc.ret += reward;
-        self.data.prev_action = a;
+        self.data.prev_action = a.map(|v| v as f32);
 
         self.update_reference_gripper();
         self.update_reference();
+        self.integrate_error();
         let done = termination.is_some() || truncated;
         let episode = done.then(|| self.episode_stats(pos_err, ori_err));
         self.observe(obs);
@@ -874,6 +893,40 @@ impl Env {
         }
         if sh.config.observation.heading_frame {
             spec::write_heading(&m, fine, &mut obs[end..]);
+            end += HEADING_ENTRIES.len() + if fine.is_some() { 2 } else { 0 };
+        }
+        if let Some(int) = sh.config.observation.error_integral {
+            for ((dst, v), (_, length)) in obs[end..]
+                .iter_mut()
+                .zip(self.data.err_int)
+                .zip(INTEGRAL_ENTRIES)
+            {
+                let s = if length { int.scale[0] } else { int.scale[1] };
+                *dst = (v / s) as f32;
+            }
+        }
+    }
+
+    /// One agent step of `observation.error_integral` (a no-op without it): the measured
+    /// ζ goal error times the agent step, added while the ζ position error is inside the
+    /// band, each component held within its `±scale`.
+    fn integrate_error(&mut self) {
+        let sh = &self.shared;
+        let Some(int) = sh.config.observation.error_integral else {
+            return;
+        };
+        let e = spec::zeta_goal_error(
+            &self.data.q_obs,
+            &self.goal_zeta(),
+            sh.config.observation.heading_frame,
+        );
+        if (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt() >= int.band {
+            return;
+        }
+        let dt = sh.spec.control_dt;
+        for ((i, v), (_, length)) in self.data.err_int.iter_mut().zip(e).zip(INTEGRAL_ENTRIES) {
+            let s = if length { int.scale[0] } else { int.scale[1] };
+            *i = (*i + v * dt).clamp(-s, s);
         }
     }
 }

@@ -399,13 +399,11 @@ pub const OBS_BASE_NAMES: [&str; OBS_BASE] = {
 };
 
 /// Writes the observation entries of [`OBS_LAYOUT`] (f32), then the previous action.
-pub(super) fn write_observation(m: &Measured, prev_action: &[f64], obs: &mut [f32]) {
+pub(super) fn write_observation(m: &Measured, prev_action: &[f32], obs: &mut [f32]) {
     for (dst, entry) in obs.iter_mut().zip(OBS_LAYOUT.iter()) {
         *dst = (entry.value)(m) as f32;
     }
-    for (dst, src) in obs[OBS_BASE..].iter_mut().zip(prev_action.iter()) {
-        *dst = *src as f32;
-    }
+    obs[OBS_BASE..OBS_BASE + prev_action.len()].copy_from_slice(prev_action);
 }
 
 /// Static description of an environment's spaces.
@@ -470,5 +468,43 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             high.extend([1.0; 2]);
         }
     }
+    if o.error_integral.is_some() {
+        low.extend([-1.0; 6]);
+        high.extend([1.0; 6]);
+    }
     (low, high)
+}
+
+/// The entries of `observation.error_integral`, in their order (after every other entry),
+/// and whether each is a length (else an angle); with `heading_frame` the first two are
+/// [`INTEGRAL_HEADING_NAMES`] instead.
+pub const INTEGRAL_ENTRIES: [(&str, bool); 6] = [
+    ("int_dX_goal_q", true),
+    ("int_dY_goal_q", true),
+    ("int_dZ_goal_q", true),
+    ("int_dpsi_goal_q", false),
+    ("int_dtheta1_goal_q", false),
+    ("int_dtheta2_goal_q", false),
+];
+
+/// The names of the first two [`INTEGRAL_ENTRIES`] with `heading_frame`.
+pub const INTEGRAL_HEADING_NAMES: [&str; 2] = ["int_h_dX_goal_q", "int_h_dY_goal_q"];
+
+/// The measured ζ-space goal error `goal − ζ(q)` (m, rad; ψ wrapped) that
+/// `observation.error_integral` integrates: the `d*_goal_q` entries, with `heading` the
+/// horizontal pair turned by −ψ as in [`write_heading`].
+pub(super) fn zeta_goal_error(q: &[f64; 8], goal_zeta: &[f64; 6], heading: bool) -> [f64; 6] {
+    let z = zeta_of(q);
+    let mut e = [0.0; 6];
+    for k in 0..6 {
+        e[k] = goal_zeta[k] - z[k];
+    }
+    e[3] = wrap_angle(e[3]);
+    if heading {
+        let (s, c) = q[5].sin_cos();
+        let (ex, ey) = (e[0], e[1]);
+        e[0] = c * ex + s * ey;
+        e[1] = -s * ex + c * ey;
+    }
+    e
 }
