@@ -44,7 +44,7 @@ impl Fnv {
 /// 4 envs: the reference action, and for two of them every eighth step a random one (so that episodes fail
 /// and reset too), with the paper's noise and a little randomisation on; horizons long enough
 /// for PickPlace's grasp and place and Track's pick (15 s) and release (55 s).
-fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
+fn digest(task: TaskKind, mode: ActionMode, controller: &str) -> (u64, [usize; 3]) {
     let (seconds, steps) = match task {
         TaskKind::Reach => (3.0, 400),
         TaskKind::PickPlace => (12.0, 1300),
@@ -52,6 +52,7 @@ fn digest(task: TaskKind, mode: ActionMode) -> (u64, [usize; 3]) {
         TaskKind::Trajectory => (6.0, 800),
     };
     let ov = serde_json::json!({
+        "controller": controller,
         "noise": {"enabled": true},
         "randomization": {"mass_scale": [0.9, 1.1], "wind_force": [0.0, 0.3], "gust_std": 0.05},
         "episode_seconds": seconds,
@@ -127,7 +128,7 @@ const DIGESTS: [(TaskKind, ActionMode, u64); 12] = [
 fn every_output_bit_of_every_task_and_mode_is_unchanged() {
     let mut wrong = Vec::new();
     for (task, mode, want) in DIGESTS {
-        let (got, [grasps, terminated, truncated]) = digest(task, mode);
+        let (got, [grasps, terminated, truncated]) = digest(task, mode, "dob");
         // The rollouts reach what they are meant to cover.
         assert!(
             truncated > 0,
@@ -143,6 +144,28 @@ fn every_output_bit_of_every_task_and_mode_is_unchanged() {
             wrong.push(format!(
                 "({task:?}, {mode:?}): 0x{got:016x}, recorded 0x{want:016x}"
             ));
+        }
+    }
+    assert!(wrong.is_empty(), "outputs changed:\n{}", wrong.join("\n"));
+}
+
+/// `setpoint` mode with the FMRLC tracking the set points (the only mode that uses it),
+/// recorded at commit 589561b (session 10) before the FMRLC's rule evaluation was reworked.
+const FMRLC_DIGESTS: [(TaskKind, u64); 4] = [
+    (TaskKind::Reach, 0x26e8b4b91b6fe7fe),
+    (TaskKind::PickPlace, 0x2b79a5b0ced6036a),
+    (TaskKind::Track, 0x2f6d6bd3b403a225),
+    (TaskKind::Trajectory, 0x46ce604061770d4e),
+];
+
+#[test]
+fn every_output_bit_with_the_fmrlc_is_unchanged() {
+    let mut wrong = Vec::new();
+    for (task, want) in FMRLC_DIGESTS {
+        let (got, [_, _, truncated]) = digest(task, ActionMode::Setpoint, "fmrlc");
+        assert!(truncated > 0, "{task}: no episode reached its time limit");
+        if got != want {
+            wrong.push(format!("({task:?}): 0x{got:016x}, recorded 0x{want:016x}"));
         }
     }
     assert!(wrong.is_empty(), "outputs changed:\n{}", wrong.join("\n"));

@@ -153,27 +153,52 @@ impl Default for FmrlcGains {
     }
 }
 
-/// Memberships of `x ∈ ℝ` in `n` uniform triangular sets on [−1, 1] with saturated ends:
-/// the index of the left active set and its membership (the right one has `1 − μ`).
-#[inline]
-fn fuzzify(x: f64, n: usize) -> (usize, f64) {
-    let w = 2.0 / (n - 1) as f64;
-    let pos = ((x.clamp(-1.0, 1.0) + 1.0) / w).min((n - 1) as f64);
-    let i = (pos.floor() as usize).min(n - 2);
-    (i, 1.0 - (pos - i as f64))
-}
-
 /// Centre of set `i` of `n`.
 #[inline]
 fn centre(i: usize, n: usize) -> f64 {
     -1.0 + 2.0 * i as f64 / (n - 1) as f64
 }
 
-/// The four rules `(index, weight)` on for normalised inputs `(x, y)`.
+/// The `n` uniform triangular sets on [−1, 1] (saturated ends): their width and centres,
+/// computed once per controller call for all six channels (the divisions out of every rule
+/// evaluation).
+#[derive(Debug, Clone, Copy)]
+struct Sets {
+    n: usize,
+    /// `(n − 1)` as f64 and the set width `2/(n − 1)`.
+    last: f64,
+    w: f64,
+    centre: [f64; MAX_SETS],
+}
+
+impl Sets {
+    #[inline]
+    fn new(n: usize) -> Self {
+        let mut centre = [0.0; MAX_SETS];
+        for (i, c) in centre.iter_mut().enumerate().take(n) {
+            *c = self::centre(i, n);
+        }
+        Self {
+            n,
+            last: (n - 1) as f64,
+            w: 2.0 / (n - 1) as f64,
+            centre,
+        }
+    }
+
+    /// Memberships of `x ∈ ℝ`: the index of the left active set and its membership (the
+    /// right one has `1 − μ`).
+    #[inline]
+    fn fuzzify(&self, x: f64) -> (usize, f64) {
+        let pos = ((x.clamp(-1.0, 1.0) + 1.0) / self.w).min(self.last);
+        let i = (pos.floor() as usize).min(self.n - 2);
+        (i, 1.0 - (pos - i as f64))
+    }
+}
+
+/// The four rules `(index, weight)` of the memberships `(i, μ_i)`, `(j, μ_j)` of two inputs.
 #[inline]
-fn active_rules(x: f64, y: f64, n: usize) -> [(usize, f64); 4] {
-    let (i, mi) = fuzzify(x, n);
-    let (j, mj) = fuzzify(y, n);
+fn rules_of((i, mi): (usize, f64), (j, mj): (usize, f64), n: usize) -> [(usize, f64); 4] {
     [
         (i * n + j, mi * mj),
         (i * n + j + 1, mi * (1.0 - mj)),
@@ -250,8 +275,14 @@ impl FmrlcChannel {
 
     /// One call: reference `(r, ṙ, r̈)`, measurement `y` (the error `e` is passed separately
     /// so the yaw channel can wrap it). Returns the acceleration command `r̈ + u`.
-    #[inline]
     pub fn step(&mut self, r: [f64; 3], y: f64, e: f64, dt: f64) -> f64 {
+        self.step_with(&Sets::new(self.n), r, y, e, dt)
+    }
+
+    /// [`FmrlcChannel::step`] with the sets computed by the caller.
+    #[inline]
+    fn step_with(&mut self, sets: &Sets, r: [f64; 3], y: f64, e: f64, dt: f64) -> f64 {
+        debug_assert_eq!(sets.n, self.n);
         let v = self.filter.estimate_velocity(y, dt);
         // Reference model (semi-implicit Euler).
         let w = self.omega_m;
@@ -263,11 +294,18 @@ impl FmrlcChannel {
         if let Some(rules) = self.prev_rules {
             let ye = (self.y_m - y) * self.gye;
             let yce = (self.ydot_m - v) * self.gyc;
-            let n = self.n;
+            // The rules of `rules_of` in its order, by their set indices.
+            let (i, mi) = sets.fuzzify(ye);
+            let (j, mj) = sets.fuzzify(yce);
+            let c = &sets.centre;
             let mut p = 0.0;
-            for (idx, mu) in active_rules(ye, yce, n) {
-                let (i, j) = (idx / n, idx % n);
-                p += mu * (centre(i, n) + centre(j, n)).clamp(-1.0, 1.0);
+            for (a, b, mu) in [
+                (i, j, mi * mj),
+                (i, j + 1, mi * (1.0 - mj)),
+                (i + 1, j, (1.0 - mi) * mj),
+                (i + 1, j + 1, (1.0 - mi) * (1.0 - mj)),
+            ] {
+                p += mu * (c[a] + c[b]).clamp(-1.0, 1.0);
             }
             let p = self.gp * p;
             for (idx, mu) in rules {
@@ -277,7 +315,11 @@ impl FmrlcChannel {
             }
         }
         // Fuzzy controller.
-        let rules = active_rules(e * self.ge, (r[1] - v) * self.gc, self.n);
+        let rules = rules_of(
+            sets.fuzzify(e * self.ge),
+            sets.fuzzify((r[1] - v) * self.gc),
+            self.n,
+        );
         let u: f64 = rules.iter().map(|&(idx, mu)| mu * self.centres[idx]).sum();
         self.prev_rules = Some(rules);
         r[2] + self.gu * u
@@ -341,13 +383,14 @@ impl FmrlcController {
         let gl = gravity_load_paper(model, 0.0, q_meas);
         let mut qdd = [0.0; 6];
         let mut tau_zeta = [0.0; 6];
+        let sets = Sets::new(self.gains.sets);
         for k in 0..6 {
             let r = [zeta_ref.0[k], zeta_ref.1[k], zeta_ref.2[k]];
             let mut e = r[0] - zeta[k];
             if k == 3 {
                 e = wrap_angle(e);
             }
-            qdd[k] = self.zeta[k].step(r, zeta[k], e, dt);
+            qdd[k] = self.zeta[k].step_with(&sets, r, zeta[k], e, dt);
             tau_zeta[k] = self.zeta[k].mn * qdd[k] + gl[ZETA_INDEX[k]];
         }
         let mut out = sigma_loop_and_mix(
@@ -367,6 +410,12 @@ impl FmrlcController {
 mod tests {
     use super::*;
 
+    /// The four rules `(index, weight)` on for normalised inputs `(x, y)`.
+    fn active_rules(x: f64, y: f64, n: usize) -> [(usize, f64); 4] {
+        let sets = Sets::new(n);
+        rules_of(sets.fuzzify(x), sets.fuzzify(y), n)
+    }
+
     #[test]
     fn memberships_partition_unity_and_saturate() {
         for n in [3usize, 7, 11] {
@@ -378,7 +427,7 @@ mod tests {
                 assert!(rules.iter().all(|r| r.0 < n * n && r.1 >= -1e-15));
             }
             // At a set centre only that set is on.
-            let (i, mu) = fuzzify(centre(1, n), n);
+            let (i, mu) = Sets::new(n).fuzzify(centre(1, n));
             assert!((i == 1 && (mu - 1.0).abs() < 1e-12) || (i == 0 && mu.abs() < 1e-12));
         }
     }
