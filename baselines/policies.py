@@ -151,7 +151,8 @@ class Policy:
             live = self.vecnorm_live
             # The training run's own class (PassthroughVecNormalize keeps its raw entries).
             venv = type(live)(venv, training=False, norm_obs=True, norm_reward=False, clip_obs=live.clip_obs)
-            venv.passthrough = list(getattr(live, "passthrough", []))
+            if hasattr(live, "passthrough"):
+                venv.passthrough = list(live.passthrough)
             venv.obs_rms = copy.deepcopy(live.obs_rms)
             venv.epsilon = live.epsilon
         return venv

@@ -255,10 +255,12 @@ def run(args: argparse.Namespace) -> int:
                 raw = passthrough_index(list(venv.unwrapped._spec["obs_names"]), passthrough)
             except ValueError as e:
                 raise UsageError(f"--hyperparams: normalize_passthrough: {e}") from None
-            venv = PassthroughVecNormalize(
+            # Without entries to pass through, SB3's own class (whose pickle any SB3 loads).
+            venv = (PassthroughVecNormalize if raw else VecNormalize)(
                 venv, norm_obs=True, norm_reward=norm_reward, clip_obs=10.0, gamma=hp.get("gamma", 0.99)
             )
-            venv.passthrough = raw
+            if raw:
+                venv.passthrough = raw
     elif passthrough:
         raise UsageError("--hyperparams: normalize_passthrough needs normalize = true")
 

@@ -113,6 +113,13 @@ def test_train_resume_and_evaluate_in_process(tmp_path):
         assert (out / f).is_file(), f
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     assert list((out / "tb").iterdir())
+    # No `normalize_passthrough`: the statistics are SB3's own class, which any SB3 loads.
+    import pickle
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    with open(out / "vecnormalize.pkl", "rb") as f:
+        assert type(pickle.load(f)) is VecNormalize
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["task"] == "Reach-v1" and cfg["action_mode"] == "dob" and cfg["hyperparams"]["n_steps"] == 128
     assert cfg["env_config"]["actions"]["acc_scale"][0] == 1.5 and cfg["bc"]["rounds"] == 2

@@ -3,6 +3,12 @@ through training (a real env), saving and loading, and the learning curve's froz
 
 from __future__ import annotations
 
+import json
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecNormalize
@@ -61,3 +67,40 @@ def test_patterns_that_match_nothing_are_named():
         passthrough_index(["X", "int_dX_goal_q"], ["int_*", "fine_*"])
     with pytest.raises(ValueError, match="must be a list of name patterns"):
         passthrough_index(["X"], "int_*")
+
+
+def test_a_run_with_passthrough_entries_saves_them_and_evaluates(tmp_path):
+    hp = tmp_path / "hp.toml"
+    hp.write_text(
+        "[ppo.default]\nnum_envs = 2\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n"
+        'normalize_passthrough = ["int_*"]\n'
+        "env = { observation = { error_integral = { scale = [0.01, 0.03] } } }\n"
+    )
+    out = tmp_path / "run"
+    root = Path(__file__).resolve().parents[1]
+
+    def cli(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", *args], cwd=root, capture_output=True, text=True, timeout=600)
+
+    r = cli(
+        "baselines.train",
+        "--action-mode",
+        "dob",
+        "--hyperparams",
+        str(hp),
+        "--timesteps",
+        "256",
+        "--eval-every",
+        "0",
+        "--no-progress",
+        "--out",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "config.json").read_text())["normalize_passthrough"] == ["int_*"]
+    with open(out / "vecnormalize.pkl", "rb") as f:
+        vn = pickle.load(f)
+    assert type(vn) is PassthroughVecNormalize and len(vn.passthrough) == 6
+    r = cli("baselines.evaluate", "--policy", str(out), "--episodes", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["results"][0]["episodes"] == 2
