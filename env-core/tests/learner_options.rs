@@ -188,6 +188,70 @@ fn wrench_motor_actions_are_the_rotor_maps_inverse_and_keep_the_reference() {
     assert!(err.to_string().contains("actions.motor_center"), "{err}");
 }
 
+/// `actions.motor_joint_scale`: a joint action is a torque of `a·s_j`, so that scaled actions
+/// fly the default's episode bit for bit (powers of two keep every product exact), the
+/// reference encodes its torques by the same scale and still flies its episode, and a
+/// non-positive scale is a config error naming the entry.
+#[test]
+fn the_joint_scale_is_torque_per_unit_action_and_keeps_the_reference() {
+    let mut scaled = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    scaled.actions.motor_joint_scale = Some([0.75, 0.375]);
+    let default = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    let (mut a, mut b) = (batch(default, 2, 5), batch(scaled, 2, 5));
+    let mut rng = Rng::new(3, 0);
+    for k in 0..200 {
+        let mut act_a = vec![0.0f32; 12];
+        let mut act_b = vec![0.0f32; 12];
+        for i in 0..2 {
+            for j in 0..4 {
+                let r = rng.uniform_in(-0.1, 0.1) as f32;
+                act_a[6 * i + j] = r;
+                act_b[6 * i + j] = r;
+            }
+            // Default torque 1.5·a; scaled 0.75·(2a) and 0.375·(4a): the same torques.
+            let t = [
+                (k % 7) as f32 / 64.0 - 0.05,
+                0.03125 - (k % 5) as f32 / 128.0,
+            ];
+            act_a[6 * i + 4] = t[0];
+            act_a[6 * i + 5] = t[1];
+            act_b[6 * i + 4] = 2.0 * t[0];
+            act_b[6 * i + 5] = 4.0 * t[1];
+        }
+        a.step(&act_a).unwrap();
+        b.step(&act_b).unwrap();
+        assert_eq!(a.observations().len(), b.observations().len());
+        for (x, y) in a.observations().iter().zip(b.observations()) {
+            // prev_action differs by the scale; the state and errors agree bit for bit.
+            if x.to_bits() != y.to_bits() {
+                let d = a.spec().obs_dim;
+                let names = &a.spec().obs_names;
+                let i = a
+                    .observations()
+                    .iter()
+                    .zip(b.observations())
+                    .position(|(x, y)| x.to_bits() != y.to_bits())
+                    .unwrap();
+                assert!(
+                    names[i % d].starts_with("prev_tau"),
+                    "step {k}: {} differs",
+                    names[i % d]
+                );
+            }
+        }
+    }
+    let mut wide = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    wide.actions.motor_joint_scale = Some([3.0, 3.0]);
+    flies_the_reference_like_rotor_actions(wide);
+    let mut bad = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    bad.actions.motor_joint_scale = Some([0.5, -1.0]);
+    let err = Batch::new(bad, 1, 0, AutoReset::NextStep, None).unwrap_err();
+    assert!(
+        err.to_string().contains("actions.motor_joint_scale[1]"),
+        "{err}"
+    );
+}
+
 /// `precision = w·mean_k (exp(−e_p/s_p,k) + exp(−e_o/s_o,k))/2` of the step's errors, in
 /// [0, w], and the reward still the exact sum of its terms.
 #[test]

@@ -43,8 +43,8 @@ impl Env {
 
     pub(super) fn decode_motor(&self, a: &[f64]) -> Inputs {
         let r = &self.data.model.config.rotors;
-        let tl = self.data.model.config.joints.torque_limit;
-        let joint = [a[4] * tl, a[5] * tl];
+        let s = self.joint_scale();
+        let joint = [a[4] * s[0], a[5] * s[1]];
         if let Some(s) = self.shared.config.actions.motor_wrench_scale {
             let (hover, _) = self.hover_and_half();
             let torque = Vector3::new(a[1] * s[1], a[2] * s[2], a[3] * s[3]);
@@ -89,6 +89,18 @@ impl Env {
                 std::array::from_fn(|i| (t[i] - hover) / half)
             }
         }
+    }
+
+    /// `motor` mode: the joint torque per unit joint action (N·m).
+    pub(super) fn joint_scale(&self) -> [f64; 2] {
+        self.shared
+            .config
+            .actions
+            .motor_joint_scale
+            .unwrap_or_else(|| {
+                let tl = self.data.model.config.joints.torque_limit;
+                [tl, tl]
+            })
     }
 
     /// `MotorCenter::Hover`: the nominal hover thrust per rotor and the thrust per unit action.

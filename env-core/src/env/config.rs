@@ -237,6 +237,13 @@ pub struct ActionScaling {
     /// the rotors, in the coordinates whose exploration noise does not tumble the body. Replaces
     /// `motor_center`.
     pub motor_wrench_scale: Option<[f64; 4]>,
+    /// `motor` mode: the joint torques per unit action, `τ_j = a·s_j` (N·m), when set; default
+    /// the plant's torque limit (`plant.joints.torque_limit`, 1.5 N·m), beyond which the plant
+    /// saturates. The arm's links need ~0.2 and ~0.07 N·m against gravity, so at the default a
+    /// policy's action noise and resolution are 10–20× coarser on the joints than the holding
+    /// torques they must set: the learner's joint chatter, not its body's, made most of a
+    /// motor-level policy's steady end-effector error (experiments of 2026-12-16).
+    pub motor_joint_scale: Option<[f64; 2]>,
     /// `residual` mode: the correction added to the DOB's q̈_des per unit action,
     /// `[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]` (m/s², rad/s²).
     pub residual_scale: [f64; 6],
@@ -263,6 +270,7 @@ impl Default for ActionScaling {
             setpoint_move_time: None,
             motor_center: MotorCenter::Range,
             motor_wrench_scale: None,
+            motor_joint_scale: None,
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
         }
     }
@@ -709,6 +717,11 @@ impl EnvConfig {
                     "actions.motor_center",
                     "has no meaning with `actions.motor_wrench_scale` (wrench actions are centred on hover)",
                 ));
+            }
+        }
+        if let Some(s) = self.actions.motor_joint_scale {
+            for (k, v) in s.iter().enumerate() {
+                pos(&format!("actions.motor_joint_scale[{k}]"), *v)?;
             }
         }
         if let Some(t) = self.actions.setpoint_move_time {
