@@ -14,7 +14,7 @@ RLLIB_VENV := .venv-rllib
 RLLIB_PY := $(RLLIB_VENV)/bin/python
 RLLIB_STAMP := $(RLLIB_VENV)/.deps-stamp
 
-.PHONY: all build demo benchmark test fmt clippy cargo-test python pytest bench bench-python python-lint toolchain clean
+.PHONY: all build demo benchmark test fmt clippy cargo-test python pytest bench bench-python bench-scaling python-lint toolchain clean
 
 all: build
 
@@ -123,6 +123,11 @@ bench:
 
 bench-python: python
 	$(VPY) bench/bench_python.py
+
+# The README's Performance block: physics and env steps/s against MuJoCo, N = 1 ... 4096, 1 and
+# 2 threads, in one run (about 5 min; run it on an otherwise idle machine).
+bench-scaling: python
+	$(VPY) bench/bench_scaling.py --readme --json $(RESULTS)/bench-scaling.json
 
 clean:
 	$(CARGO) clean

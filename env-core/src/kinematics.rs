@@ -18,7 +18,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::spatial::{rot_x, rot_y, rot_z};
+use crate::spatial::{rot_x, rot_x_sc, rot_y, rot_y_sc, rot_z, rot_z_sc};
 
 /// A rigid pose: rotation (columns = axes of the moving frame in {I}) and position.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -86,6 +86,36 @@ impl EePose {
 #[inline]
 pub fn rot_zyx(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
     rot_z(psi) * rot_y(theta) * rot_x(phi)
+}
+
+/// `(sin, cos)` of the Z-Y-X Euler angles of paper coordinates `q`, computed once for the
+/// several terms of a controller call that need them (the same values, so the same bits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    /// `(sin φ, cos φ)`.
+    pub phi: (f64, f64),
+    /// `(sin θ, cos θ)`.
+    pub theta: (f64, f64),
+    /// `(sin ψ, cos ψ)`.
+    pub psi: (f64, f64),
+}
+
+impl EulerTrig {
+    /// Of `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]`.
+    #[inline]
+    pub fn of(q: &[f64; 8]) -> Self {
+        Self {
+            phi: q[3].sin_cos(),
+            theta: q[4].sin_cos(),
+            psi: q[5].sin_cos(),
+        }
+    }
+
+    /// [`rot_zyx`] of these angles, bit for bit.
+    #[inline]
+    pub fn rot_zyx(&self) -> Matrix3<f64> {
+        rot_z_sc(self.psi) * rot_y_sc(self.theta) * rot_x_sc(self.phi)
+    }
 }
 
 /// Z-Y-X Euler angles `[φ, θ, ψ]` of a rotation; θ ∈ [−π/2, π/2].

@@ -324,21 +324,36 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 /// Rotation about x by `a`.
 #[inline]
 pub fn rot_x(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
+    rot_x_sc(a.sin_cos())
+}
+
+/// [`rot_x`] from the angle's `(sin, cos)`.
+#[inline]
+pub fn rot_x_sc((s, c): (f64, f64)) -> Matrix3<f64> {
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 
 /// Rotation about y by `a`.
 #[inline]
 pub fn rot_y(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
+    rot_y_sc(a.sin_cos())
+}
+
+/// [`rot_y`] from the angle's `(sin, cos)`.
+#[inline]
+pub fn rot_y_sc((s, c): (f64, f64)) -> Matrix3<f64> {
     Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 }
 
 /// Rotation about z by `a`.
 #[inline]
 pub fn rot_z(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
+    rot_z_sc(a.sin_cos())
+}
+
+/// [`rot_z`] from the angle's `(sin, cos)`.
+#[inline]
+pub fn rot_z_sc((s, c): (f64, f64)) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 

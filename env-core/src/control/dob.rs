@@ -21,9 +21,9 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::mixer::mix;
-use crate::dynamics::{GenVec, Inputs, crba::paper_velocity_jacobian, rnea};
+use crate::dynamics::{GenVec, Inputs, crba::paper_velocity_jacobian_with, rnea};
 use crate::error::{Error, Result};
-use crate::kinematics::{SIGMA_INDEX, ZETA_INDEX, rot_zyx, wrap_angle};
+use crate::kinematics::{EulerTrig, SIGMA_INDEX, ZETA_INDEX, wrap_angle};
 use crate::model::Model;
 
 /// Gains of the DOB controller. ζ arrays are `[X, Y, Z, ψ, θ1, θ2]`, σ arrays `[θ, φ]`.
@@ -298,7 +298,19 @@ pub struct DobController {
 /// Gravity load `G(q)` in the paper's coordinates for the nominal model (used as the DOB's
 /// hover value at reset).
 pub fn gravity_load_paper(model: &Model, payload_kg: f64, q: &[f64; 8]) -> [f64; 8] {
-    let r = rot_zyx(q[3], q[4], q[5]);
+    gravity_load_paper_with(model, payload_kg, q, &EulerTrig::of(q))
+}
+
+/// [`gravity_load_paper`] with the angles' trigonometry computed by the caller (bit for bit
+/// the same load: one rotation serves the RNEA and the Jacobian).
+#[inline]
+pub fn gravity_load_paper_with(
+    model: &Model,
+    payload_kg: f64,
+    q: &[f64; 8],
+    trig: &EulerTrig,
+) -> [f64; 8] {
+    let r = trig.rot_zyx();
     let h = rnea(
         model,
         payload_kg,
@@ -308,7 +320,7 @@ pub fn gravity_load_paper(model: &Model, payload_kg: f64, q: &[f64; 8]) -> [f64;
         &GenVec::zeros(),
         true,
     );
-    let g = paper_velocity_jacobian(q).transpose() * h;
+    let g = paper_velocity_jacobian_with(&r, trig).transpose() * h;
     [g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7]]
 }
 
@@ -431,8 +443,15 @@ impl DobController {
         for ((tau, ch), qdd) in tau_zeta.iter_mut().zip(self.zeta.iter_mut()).zip(qdd_des) {
             *tau = ch.inner(*qdd, dt).0;
         }
-        let mut out =
-            sigma_loop_and_mix(&self.gains, &mut self.sigma, model, q_meas, &tau_zeta, dt);
+        let mut out = sigma_loop_and_mix(
+            &self.gains,
+            &mut self.sigma,
+            model,
+            q_meas,
+            &EulerTrig::of(q_meas),
+            &tau_zeta,
+            dt,
+        );
         out.qdd_des_zeta = *qdd_des;
         out
     }
@@ -580,20 +599,21 @@ fn solve_et_unrolled([sp, cp, st, ct]: [f64; 4], tau: &Vector3<f64>) -> Option<V
 
 /// The σ stages shared by the ζ controllers (DOB and FMRLC): eq. (17) σ references from
 /// `τ_ζ`, the σ DOB loop (gains `kp_sigma`, `kd_sigma` and the σ channels), thrust and body
-/// torques, the mixer and the joint-torque limits. `qdd_des_zeta` is left zero.
+/// torques, the mixer and the joint-torque limits. `qdd_des_zeta` is left zero. `trig` is
+/// [`EulerTrig::of`]`(q_meas)`.
 #[inline]
 pub fn sigma_loop_and_mix(
     gains: &DobGains,
     sigma: &mut [DobChannel; 2],
     model: &Model,
     q_meas: &[f64; 8],
+    trig: &EulerTrig,
     tau_zeta: &[f64; 6],
     dt: f64,
 ) -> DobOutput {
     let tau_zeta = *tau_zeta;
     // Eq. (17): σ_ref = (1/F_Z) [[cψ, sψ], [sψ, −cψ]] [F_X, F_Y].
-    let psi = q_meas[5];
-    let (sps, cps) = psi.sin_cos();
+    let (sps, cps) = trig.psi;
     let fz = tau_zeta[2].max(1e-3);
     let mut sigma_ref = [
         (cps * tau_zeta[0] + sps * tau_zeta[1]) / fz,
@@ -627,7 +647,7 @@ pub fn sigma_loop_and_mix(
         tau_sigma[k] = sigma[k].inner(qdd, dt).0;
     }
     // Thrust and body torques.
-    let (sc_phi, sc_theta) = (q_meas[3].sin_cos(), q_meas[4].sin_cos());
+    let (sc_phi, sc_theta) = (trig.phi, trig.theta);
     let thrust = tau_zeta[2] / (sc_phi.1 * sc_theta.1).max(0.2);
     let n_b = body_torque_sc(
         sc_phi,
@@ -735,6 +755,7 @@ mod tests {
                 &mut sigma,
                 &model,
                 &q,
+                &EulerTrig::of(&q),
                 &[fx, fy, fz, 0.0, 0.0, 0.0],
                 1e-3,
             );

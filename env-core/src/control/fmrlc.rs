@@ -31,11 +31,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::dob::{
-    DobChannel, DobGains, DobOutput, gravity_load_paper, paper_order_velocities, sigma_channels,
-    sigma_loop_and_mix, unwrapped_zeta,
+    DobChannel, DobGains, DobOutput, gravity_load_paper, gravity_load_paper_with,
+    paper_order_velocities, sigma_channels, sigma_loop_and_mix, unwrapped_zeta,
 };
 use crate::error::{Error, Result};
-use crate::kinematics::{ZETA_INDEX, wrap_angle};
+use crate::kinematics::{EulerTrig, ZETA_INDEX, wrap_angle};
 use crate::model::Model;
 
 /// Largest number of membership functions per input.
@@ -380,7 +380,9 @@ impl FmrlcController {
         dt: f64,
     ) -> DobOutput {
         let zeta = unwrapped_zeta(&mut self.psi_unwrapped, q_meas);
-        let gl = gravity_load_paper(model, 0.0, q_meas);
+        // One set of sines and cosines for the gravity load, eq. (17) and the body torques.
+        let trig = EulerTrig::of(q_meas);
+        let gl = gravity_load_paper_with(model, 0.0, q_meas, &trig);
         let mut qdd = [0.0; 6];
         let mut tau_zeta = [0.0; 6];
         let sets = Sets::new(self.gains.sets);
@@ -398,6 +400,7 @@ impl FmrlcController {
             &mut self.sigma,
             model,
             q_meas,
+            &trig,
             &tau_zeta,
             dt,
         );

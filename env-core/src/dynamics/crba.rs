@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::{ArmTransforms, MassMatrix, arm_transforms};
-use crate::kinematics::rot_zyx;
+use crate::kinematics::{EulerTrig, rot_zyx};
 use crate::model::Model;
 use crate::spatial::{Force, Inertia, skew};
 
@@ -96,10 +96,14 @@ pub fn crba_parts(model: &Model, payload_kg: f64, arm: &ArmTransforms) -> MassPa
 /// Jacobian `J` with `ν = J(q)·q̇_paper`, `q_paper = [X, Y, Z, φ, θ, ψ, θ1, θ2]`:
 /// `v_b = Rᵀ·Ẋ` and `ω_b = E(φ, θ)·[φ̇, θ̇, ψ̇]` (Z-Y-X Euler rates).
 pub fn paper_velocity_jacobian(q: &[f64; 8]) -> MassMatrix {
-    let (phi, theta, psi) = (q[3], q[4], q[5]);
-    let r = rot_zyx(phi, theta, psi);
-    let (sp, cp) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+    let t = EulerTrig::of(q);
+    paper_velocity_jacobian_with(&t.rot_zyx(), &t)
+}
+
+/// [`paper_velocity_jacobian`] from the rotation `R` and the angles' [`EulerTrig`].
+#[inline]
+pub fn paper_velocity_jacobian_with(r: &Matrix3<f64>, t: &EulerTrig) -> MassMatrix {
+    let ((sp, cp), (st, ct)) = (t.phi, t.theta);
     let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
     let mut j = SMatrix::<f64, 8, 8>::zeros();
     j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r.transpose());

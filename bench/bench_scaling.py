@@ -1,0 +1,280 @@
+"""Throughput against MuJoCo, side by side in one run (issue #15, item 4).
+
+1. Physics steps/s on one thread: ``Model.rollout`` (RK4 in Rust) against MuJoCo's own RK4
+   (``mujoco.rollout``, C) on the MuJoCo twin of the same plant (``bench_python.py`` builds
+   it from ``Model.urdf()``; same inertias, dt = 1 ms, contacts off).
+2. Env steps/s of ``gym.make_vec("quadmanip/Reach-v1")`` stepped from Python, per action mode
+   (``motor``, ``dob``, ``setpoint``), for N = 1, 64, 256, 1024, 4096 envs on 1 and 2 Rust
+   threads (a 50 Hz env step is 20 RK4 steps at 1 kHz, plus the DOB in ``dob`` and
+   ``setpoint`` mode, observations, rewards and auto-resets) — against the fastest vector env
+   a user can build on MuJoCo for ``motor`` mode: ``mujoco.rollout`` in C on a persistent
+   thread pool, each env step 20 RK4 steps of N states with the actions held, no observation,
+   reward or reset at all (so the comparison flatters MuJoCo).
+
+The actions are fixed per step and env, near hover (the same for both simulators in
+``motor`` mode). Every figure is the median of 5 timed blocks of about ``--block`` seconds.
+``--json FILE`` writes the results; ``--readme`` rewrites the README's Performance block
+(between ``<!-- performance:begin -->`` and ``<!-- performance:end -->``) from this run.
+Usage: ``python bench/bench_scaling.py [--quick] [--json FILE] [--readme]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from mujoco import rollout as mj_rollout  # noqa: E402
+
+import quadmanip  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_python import mjcf_from_urdf  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PHYSICS_PER_ENV_STEP = 20
+MODES = ("motor", "dob", "setpoint")
+
+
+def timed(fn, reps: int = 5) -> float:
+    """Median seconds of ``reps`` calls of ``fn`` (after one untimed call)."""
+    fn()
+    times = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def env_rate(step, make_table, n: int, block: float) -> float:
+    """Env steps/s of ``step(row)`` over a table of rows from ``make_table(steps)``, sized by a
+    short probe so that one timed block takes about ``block`` seconds."""
+    probe = make_table(3)
+    t = time.perf_counter()
+    for row in probe:
+        step(row)
+    guess = 3 * n / (time.perf_counter() - t)
+    table = make_table(max(3, int(guess * block / n)))
+
+    def run() -> None:
+        for row in table:
+            step(row)
+
+    return len(table) * n / timed(run)
+
+
+def hover_actions(rng: np.random.Generator, steps: int, n: int, center: float) -> np.ndarray:
+    a = np.full((steps, n, 6), center, np.float32)
+    a[..., :4] += rng.uniform(-0.02, 0.02, (steps, n, 4)).astype(np.float32)
+    a[..., 4:] = rng.uniform(-0.02, 0.02, (steps, n, 2)).astype(np.float32)
+    return a
+
+
+def quadmanip_rate(mode: str, n: int, threads: int, block: float, hover_a: float) -> float:
+    venv = gym.make_vec(
+        "quadmanip/Reach-v1", num_envs=n, vectorization_mode="vector_entry_point", action_mode=mode, threads=threads
+    )
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    act_dim = venv.single_action_space.shape[0]
+
+    def actions(steps: int) -> np.ndarray:
+        if mode == "motor":
+            return hover_actions(rng, steps, n, hover_a)
+        return rng.uniform(-0.05, 0.05, (steps, n, act_dim)).astype(np.float32)
+
+    rate = env_rate(venv.step, actions, n, block)
+    venv.close()
+    return rate
+
+
+class MujocoVecEnv:
+    """N MuJoCo states stepped 20 RK4 steps per env step by ``mujoco.rollout`` in C."""
+
+    def __init__(self, mj: mujoco.MjModel, s0: np.ndarray, n: int, threads: int) -> None:
+        self.mj = mj
+        self.datas = [mujoco.MjData(mj) for _ in range(threads)]
+        d = self.datas[0]
+        d.qpos[:] = s0[0:9]
+        d.qvel[:] = s0[9:17]
+        size = mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        one = np.zeros(size)
+        mujoco.mj_getState(mj, d, one, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self.x = np.tile(one, (n, 1))
+        self.out = np.zeros((n, PHYSICS_PER_ENV_STEP, size))
+        self.pool = mj_rollout.Rollout(nthread=threads)
+        self.n = n
+
+    def step(self, ctrl: np.ndarray) -> None:
+        held = np.repeat(ctrl[:, None, :].astype(np.float64), PHYSICS_PER_ENV_STEP, axis=1)
+        self.pool.rollout(self.mj, self.datas, self.x, held, state=self.out)
+        self.x = np.ascontiguousarray(self.out[:, -1, :])
+
+    def close(self) -> None:
+        self.pool.close()
+
+
+def mujoco_rate(mj: mujoco.MjModel, s0: np.ndarray, n: int, threads: int, block: float, hover_n: float) -> float:
+    env = MujocoVecEnv(mj, s0, n, threads)
+    rng = np.random.default_rng(0)
+
+    def controls(steps: int) -> np.ndarray:
+        u = np.empty((steps, n, 6))
+        u[..., :4] = hover_n + rng.uniform(-0.08, 0.08, (steps, n, 4))
+        u[..., 4:] = rng.uniform(-0.03, 0.03, (steps, n, 2))
+        return u
+
+    rate = env_rate(env.step, controls, n, block)
+    env.close()
+    return rate
+
+
+def physics_rates(model: quadmanip.Model, mj: mujoco.MjModel, steps: int) -> tuple[float, float]:
+    s0 = np.zeros(17)
+    s0[0:3] = [0.0, 0.0, 1.5]
+    s0[3] = 1.0
+    s0[7:9] = [0.5, 0.3]
+    hover = 2.943
+    u = np.tile([hover, hover, hover, hover, 0.0, 0.0], (steps, 1))
+    ours = steps / timed(lambda: model.rollout(s0, u, dt=0.001))
+    data = mujoco.MjData(mj)
+    data.qpos[:] = s0[0:9]
+    data.qvel[:] = s0[9:17]
+    init = np.zeros((1, mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+    mujoco.mj_getState(mj, data, init[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    ctrl = u[None, :, :]
+    theirs = steps / timed(lambda: mj_rollout.rollout(mj, data, init, ctrl))
+    return ours, theirs
+
+
+def commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+        return out.stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+def markdown(r: dict) -> str:
+    lines = [
+        f"Measured by `python bench/bench_scaling.py --readme` at {r['commit']} on {r['machine']} "
+        f"({r['date']}; medians of 5 blocks; the machine is shared and noisy, so read ratios, not digits).",
+        "",
+        "| what | quadmanip | MuJoCo | ratio |",
+        "|---|---|---|---|",
+        f"| physics steps/s, RK4, 1 thread (`Model.rollout` vs `mujoco.rollout`) | {r['physics']['quadmanip']:,.0f} "
+        f"| {r['physics']['mujoco']:,.0f} | **{r['physics']['quadmanip'] / r['physics']['mujoco']:.1f}×** |",
+    ]
+    for t in (1, 2):
+        for n in r["sizes"]:
+            ours = r["env"]["motor"][str(t)][str(n)]
+            theirs = r["mujoco_env"][str(t)][str(n)]
+            lines.append(
+                f"| `motor` env steps/s, N = {n}, {t} thread{'s' if t > 1 else ''} | {ours:,.0f} | {theirs:,.0f} "
+                f"| **{ours / theirs:.1f}×** |"
+            )
+    lines += ["", "| mode | threads | " + " | ".join(f"N = {n}" for n in r["sizes"]) + " |"]
+    lines.append("|---|---|" + "---|" * len(r["sizes"]))
+    for mode in r["env"]:
+        for t in (1, 2):
+            cells = " | ".join(f"{r['env'][mode][str(t)][str(n)]:,.0f}" for n in r["sizes"])
+            lines.append(f"| `{mode}` | {t} | {cells} |")
+    lines.append("")
+    lines.append(
+        "Env steps/s of `gym.make_vec` stepped from Python (20 RK4 steps at 1 kHz per 50 Hz step, "
+        "observations, rewards, auto-resets); MuJoCo: `mujoco.rollout` of N states, 20 steps per env "
+        "step with the actions held, nothing else."
+    )
+    return "\n".join(lines)
+
+
+def write_readme(block: str, path: Path = ROOT / "README.md") -> None:
+    text = path.read_text()
+    pat = re.compile(r"(<!-- performance:begin -->\n).*?(<!-- performance:end -->)", re.S)
+    if not pat.search(text):
+        raise SystemExit("README.md has no <!-- performance:begin --> ... <!-- performance:end --> block")
+    path.write_text(pat.sub(lambda m: m.group(1) + block.rstrip("\n") + "\n" + m.group(2), text, count=1))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small workloads and sizes (a smoke run)")
+    ap.add_argument("--block", type=float, default=0.4, help="seconds per timed block")
+    ap.add_argument("--json", type=Path, help="write the results to this file")
+    ap.add_argument("--readme", action="store_true", help="rewrite the README's Performance block")
+    args = ap.parse_args()
+    sizes = [1, 64] if args.quick else [1, 64, 256, 1024, 4096]
+    block = 0.05 if args.quick else args.block
+
+    model = quadmanip.Model("qms")
+    cfg = json.loads(model.config_json())
+    mj = mujoco.MjModel.from_xml_string(mjcf_from_urdf(model.urdf(0.0), cfg))
+    mass = sum(cfg[k]["mass"] for k in ("body", "servo", "link1", "link2"))
+    hover_n = mass * cfg["gravity"] / 4.0
+    rotors = cfg["rotors"]
+    hover_a = 2.0 * (hover_n - rotors["thrust_min"]) / (rotors["thrust_max"] - rotors["thrust_min"]) - 1.0
+
+    physics_steps = 2_000 if args.quick else 20_000
+    ours, theirs = physics_rates(model, mj, physics_steps)
+    print(
+        f"physics steps/s, 1 thread: quadmanip {ours:,.0f}  MuJoCo {theirs:,.0f}  ratio {ours / theirs:.2f}x",
+        flush=True,
+    )
+
+    s0 = np.zeros(17)
+    s0[0:3] = [0.0, 0.0, 1.5]
+    s0[3] = 1.0
+    s0[7:9] = [0.5, 0.3]
+    env: dict[str, dict[str, dict[str, float]]] = {}
+    mjenv: dict[str, dict[str, float]] = {}
+    for t in (1, 2):
+        mjenv[str(t)] = {}
+        for n in sizes:
+            mjenv[str(t)][str(n)] = mujoco_rate(mj, s0, n, t, block, hover_n)
+        for mode in MODES:
+            env.setdefault(mode, {})[str(t)] = {}
+            for n in sizes:
+                rate = quadmanip_rate(mode, n, t, block, hover_a)
+                env[mode][str(t)][str(n)] = rate
+                extra = (
+                    f"  MuJoCo {mjenv[str(t)][str(n)]:,.0f}  ratio {rate / mjenv[str(t)][str(n)]:.2f}x"
+                    if mode == "motor"
+                    else ""
+                )
+                print(f"{mode:<9} threads {t}  N {n:>5}: {rate:>10,.0f} env steps/s{extra}", flush=True)
+
+    result = {
+        "commit": commit(),
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "sizes": sizes,
+        "physics": {"quadmanip": ours, "mujoco": theirs},
+        "env": env,
+        "mujoco_env": mjenv,
+    }
+    block_md = markdown(result)
+    print()
+    print(block_md)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+    if args.readme:
+        write_readme(block_md)
+
+
+if __name__ == "__main__":
+    main()
