@@ -190,7 +190,8 @@ fn wrench_motor_actions_are_the_rotor_maps_inverse_and_keep_the_reference() {
 
 /// `actions.motor_joint_scale`: a joint action is a torque of `a·s_j`, so that scaled actions
 /// fly the default's episode bit for bit (powers of two keep every product exact), the
-/// reference encodes its torques by the same scale and still flies its episode, and a
+/// reference encodes its torques by the same scale and still flies its episode (also about
+/// the gravity feed-forward of `motor_gravity_feedforward`), and a
 /// non-positive scale is a config error naming the entry.
 #[test]
 fn the_joint_scale_is_torque_per_unit_action_and_keeps_the_reference() {
@@ -242,6 +243,10 @@ fn the_joint_scale_is_torque_per_unit_action_and_keeps_the_reference() {
     }
     let mut wide = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
     wide.actions.motor_joint_scale = Some([3.0, 3.0]);
+    flies_the_reference_like_rotor_actions(wide.clone());
+    // The gravity feed-forward moves the actions' origin, not what the reference does.
+    wide.actions.motor_wrench_scale = Some([4.0, 0.5, 0.5, 0.1]);
+    wide.actions.motor_gravity_feedforward = true;
     flies_the_reference_like_rotor_actions(wide);
     let mut bad = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
     bad.actions.motor_joint_scale = Some([0.5, -1.0]);

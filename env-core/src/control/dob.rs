@@ -21,7 +21,9 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::mixer::mix;
-use crate::dynamics::{GenVec, Inputs, crba::paper_velocity_jacobian_with, rnea};
+use crate::dynamics::{
+    Inputs, arm_transforms, crba::paper_velocity_jacobian_with, rnea::gravity_with,
+};
 use crate::error::{Error, Result};
 use crate::kinematics::{EulerTrig, SIGMA_INDEX, ZETA_INDEX, wrap_angle};
 use crate::model::Model;
@@ -311,15 +313,7 @@ pub fn gravity_load_paper_with(
     trig: &EulerTrig,
 ) -> [f64; 8] {
     let r = trig.rot_zyx();
-    let h = rnea(
-        model,
-        payload_kg,
-        &r,
-        [q[6], q[7]],
-        &GenVec::zeros(),
-        &GenVec::zeros(),
-        true,
-    );
+    let h = gravity_with(model, payload_kg, &arm_transforms(model, [q[6], q[7]]), &r);
     let g = paper_velocity_jacobian_with(&r, trig).transpose() * h;
     [g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7]]
 }
@@ -513,7 +507,7 @@ pub fn body_torque(phi: f64, theta: f64, tau_euler: &Vector3<f64>) -> Vector3<f6
 /// [`body_torque`] from `(sin φ, cos φ)` and `(sin θ, cos θ)` (so that a caller that has
 /// them computes no trigonometry twice).
 #[inline]
-fn body_torque_sc(
+pub fn body_torque_sc(
     (sp, cp): (f64, f64),
     (st, ct): (f64, f64),
     tau_euler: &Vector3<f64>,

@@ -191,7 +191,8 @@ impl Sets {
     #[inline]
     fn fuzzify(&self, x: f64) -> (usize, f64) {
         let pos = ((x.clamp(-1.0, 1.0) + 1.0) / self.w).min(self.last);
-        let i = (pos.floor() as usize).min(self.n - 2);
+        // `pos ≥ 0`, where truncation is `floor` (which baseline x86-64 calls out of line).
+        let i = (pos as usize).min(self.n - 2);
         (i, 1.0 - (pos - i as f64))
     }
 }

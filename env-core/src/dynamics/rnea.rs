@@ -95,6 +95,31 @@ pub fn rnea_with(
     ])
 }
 
+/// The gravity load `G(q)` (ν order): [`rnea_with`] at `ν = ν̇ = 0` with the velocity
+/// products, which vanish there, left out — a controller's feed-forward, per call.
+#[inline]
+pub fn gravity_with(
+    model: &Model,
+    payload_kg: f64,
+    arm: &ArmTransforms,
+    rot_world_body: &Matrix3<f64>,
+) -> GenVec {
+    let ArmTransforms { x1, x2 } = arm;
+    let a_g_body = rot_world_body.transpose() * Vector3::new(0.0, 0.0, model.config.gravity);
+    let a0 = Motion::new(Vector3::zeros(), Vector3::zeros() + a_g_body);
+    let a1 = x1.apply_motion(&a0);
+    let a2 = x2.apply_motion(&a1);
+    let i0 = &model.inertia_base;
+    let i1 = model.link1_axial();
+    let i2 = model.link2_with_payload_axial(payload_kg);
+    let f2 = i2.mul_motion(&a2);
+    let f1 = i1.mul_motion(&a1) + x2.inv_apply_force(&f2);
+    let f0 = i0.mul_motion(&a0) + x1.inv_apply_force(&f1);
+    GenVec::from([
+        f0.lin.x, f0.lin.y, f0.lin.z, f0.ang.x, f0.ang.y, f0.ang.z, f1.ang.z, f2.ang.z,
+    ])
+}
+
 /// The bias `h(q, ν) = C(q,ν)ν + G(q)`: [`rnea_with`] at `ν̇ = 0`, with the terms that vanish
 /// there left out (the base has no angular acceleration, the joints none at all).
 #[inline]
@@ -147,6 +172,28 @@ pub fn bias_with(
 mod tests {
     use super::*;
     use crate::spatial::rot_x;
+
+    /// Dropping the velocity products changes no value: every dropped term is an exact zero,
+    /// so the load equals the full RNEA's bit for bit (up to the sign of a zero).
+    #[test]
+    fn gravity_is_inverse_dynamics_at_rest() {
+        let model = Model::qms();
+        for (k, theta) in [[0.3, -1.2], [1.57, 0.0], [2.9, 1.4], [0.0, 0.0]]
+            .into_iter()
+            .enumerate()
+        {
+            let r = crate::spatial::rot_z(0.7 * k as f64) * rot_x(-0.4 + 0.3 * k as f64);
+            let arm = arm_transforms(&model, theta);
+            for payload in [0.0, 0.15] {
+                let z = GenVec::zeros();
+                let full = rnea_with(&model, payload, &arm, &r, &z, &z, true);
+                let g = gravity_with(&model, payload, &arm, &r);
+                for i in 0..8 {
+                    assert!(full[i] == g[i], "{i}: {} vs {}", full[i], g[i]);
+                }
+            }
+        }
+    }
 
     #[test]
     fn bias_equals_inverse_dynamics_at_zero_acceleration() {

@@ -6,8 +6,10 @@
 use nalgebra::Vector3;
 
 use super::{Env, MotorCenter};
+use crate::control::dob::{body_torque_sc, gravity_load_paper_with};
 use crate::control::mix;
 use crate::dynamics::Inputs;
+use crate::kinematics::EulerTrig;
 
 impl Env {
     /// Decodes a setpoint action into ζ.
@@ -44,11 +46,12 @@ impl Env {
     pub(super) fn decode_motor(&self, a: &[f64]) -> Inputs {
         let r = &self.data.model.config.rotors;
         let s = self.joint_scale();
-        let joint = [a[4] * s[0], a[5] * s[1]];
+        let mut joint = [a[4] * s[0], a[5] * s[1]];
         if let Some(s) = self.shared.config.actions.motor_wrench_scale {
-            let (hover, _) = self.hover_and_half();
-            let torque = Vector3::new(a[1] * s[1], a[2] * s[2], a[3] * s[3]);
-            let rotor = mix(&self.shared.model, 4.0 * hover + a[0] * s[0], &torque).rotor;
+            let (thrust, n0, j0) = self.wrench_centre();
+            let torque = n0 + Vector3::new(a[1] * s[1], a[2] * s[2], a[3] * s[3]);
+            let rotor = mix(&self.shared.model, thrust + a[0] * s[0], &torque).rotor;
+            joint = [j0[0] + joint[0], j0[1] + joint[1]];
             return Inputs { rotor, joint };
         }
         let rotor = match self.shared.config.actions.motor_center {
@@ -70,13 +73,13 @@ impl Env {
         if let Some(s) = self.shared.config.actions.motor_wrench_scale {
             // The plus-layout rotor map (SPEC §2), of which the mixer is the inverse.
             let g = &self.shared.model.config.rotors;
-            let (hover, _) = self.hover_and_half();
+            let (thrust, n0, _) = self.wrench_centre();
             let (d, c) = (g.arm_length, g.yaw_moment_coeff);
             return [
-                (t.iter().sum::<f64>() - 4.0 * hover) / s[0],
-                d * (t[1] - t[3]) / s[1],
-                d * (t[2] - t[0]) / s[2],
-                c * (-t[0] + t[1] - t[2] + t[3]) / s[3],
+                (t.iter().sum::<f64>() - thrust) / s[0],
+                (d * (t[1] - t[3]) - n0.x) / s[1],
+                (d * (t[2] - t[0]) - n0.y) / s[2],
+                (c * (-t[0] + t[1] - t[2] + t[3]) - n0.z) / s[3],
             ];
         }
         let r = &self.data.model.config.rotors;
@@ -89,6 +92,34 @@ impl Env {
                 std::array::from_fn(|i| (t[i] - hover) / half)
             }
         }
+    }
+
+    /// The joint actions of joint torques `tau` (the inverse of [`Env::decode_motor`]'s joint
+    /// part).
+    pub(super) fn encode_joints(&self, tau: &[f64; 2]) -> [f64; 2] {
+        let s = self.joint_scale();
+        let j0 = if self.shared.config.actions.motor_gravity_feedforward {
+            self.wrench_centre().2
+        } else {
+            [0.0; 2]
+        };
+        [(tau[0] - j0[0]) / s[0], (tau[1] - j0[1]) / s[1]]
+    }
+
+    /// Wrench-coordinate `motor` actions: the collective thrust, body torques and joint
+    /// torques of a zero action — the level hover of the nominal weight, or with
+    /// `motor_gravity_feedforward` the nominal plant's static hold at the measured pose.
+    fn wrench_centre(&self) -> (f64, Vector3<f64>, [f64; 2]) {
+        if self.shared.config.actions.motor_gravity_feedforward {
+            let q = &self.data.q_obs;
+            let trig = EulerTrig::of(q);
+            let g = gravity_load_paper_with(&self.shared.model, 0.0, q, &trig);
+            let thrust = g[2] / (trig.phi.1 * trig.theta.1).max(0.2);
+            let n = body_torque_sc(trig.phi, trig.theta, &Vector3::new(g[3], g[4], g[5]));
+            return (thrust, n, [g[6], g[7]]);
+        }
+        let (hover, _) = self.hover_and_half();
+        (4.0 * hover, Vector3::zeros(), [0.0; 2])
     }
 
     /// `motor` mode: the joint torque per unit joint action (N·m).
@@ -122,5 +153,56 @@ impl Env {
         let out = std::mem::replace(&mut self.data.delay[self.data.delay_head], cmd);
         self.data.delay_head = (self.data.delay_head + 1) % self.data.delay.len();
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::batch::{AutoReset, Batch};
+    use crate::dynamics::{Wrench, generalized_force, rnea::gravity_with};
+    use crate::env::{ActionMode, EnvConfig};
+    use crate::kinematics::rot_zyx;
+    use crate::task::TaskKind;
+
+    /// With `motor_gravity_feedforward` a zero action is the static hold of the nominal plant
+    /// at the measured pose: its generalised force equals the gravity load G(q) at level
+    /// attitudes (any heading, any arm pose); the actions of the hold's rotor thrusts and
+    /// joint torques are zero; and the option needs wrench coordinates.
+    #[test]
+    fn a_zero_action_with_the_feedforward_is_the_static_hold() {
+        let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+        cfg.actions.motor_wrench_scale = Some([6.0, 0.3, 0.3, 0.1]);
+        cfg.actions.motor_joint_scale = Some([0.4, 0.2]);
+        cfg.actions.motor_gravity_feedforward = true;
+        let b = Batch::new(cfg, 1, 3, AutoReset::NextStep, None).unwrap();
+        let mut env = b.env(0).unwrap().clone();
+        let model = env.shared.model.clone();
+        for (psi, t1, t2) in [(0.0, 1.2, 0.3), (2.5, 0.4, -0.9), (-1.3, 2.0, 0.8)] {
+            env.data.q_obs = [0.1, -0.2, 1.5, 0.0, 0.0, psi, t1, t2];
+            let u = env.decode_motor(&[0.0; 6]);
+            let r = rot_zyx(0.0, 0.0, psi);
+            let tau = generalized_force(&model, &r, [t1, t2], [0.0; 2], &u, &Wrench::default());
+            let arm = crate::dynamics::arm_transforms(&model, [t1, t2]);
+            let g = gravity_with(&model, 0.0, &arm, &r);
+            for k in 0..8 {
+                assert!(
+                    (tau[k] - g[k]).abs() < 1e-12 * g.abs().max().max(1.0),
+                    "psi {psi}, arm [{t1}, {t2}], component {k}: {} vs {}",
+                    tau[k],
+                    g[k]
+                );
+            }
+            let a = env.encode_rotors(&u.rotor);
+            let j = env.encode_joints(&u.joint);
+            assert!(a.iter().chain(&j).all(|v| v.abs() < 1e-12), "{a:?} {j:?}");
+        }
+        let mut bad = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+        bad.actions.motor_gravity_feedforward = true;
+        let err = Batch::new(bad, 1, 0, AutoReset::NextStep, None).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("actions.motor_gravity_feedforward"),
+            "{err}"
+        );
     }
 }

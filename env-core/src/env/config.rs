@@ -244,6 +244,14 @@ pub struct ActionScaling {
     /// torques they must set: the learner's joint chatter, not its body's, made most of a
     /// motor-level policy's steady end-effector error (experiments of 2026-12-16).
     pub motor_joint_scale: Option<[f64; 2]>,
+    /// `motor` mode with `motor_wrench_scale`: a zero action is the nominal plant's static
+    /// hold at the measured pose instead of the level hover of its weight — the collective
+    /// thrust, body torques and joint torques of its gravity load G(q) (eq. 14; thrust
+    /// `G_Z/(cos φ cos θ)`, body torques `E⁻ᵀ [G_φ, G_θ, G_ψ]`, joints `G_θ1, G_θ2`), the feed-forward
+    /// the DOB also starts from. A model-based operating point, no feedback on any error: the
+    /// arm's weight shifts the centre of mass by a pose-dependent amount, which a policy
+    /// centred on the level hover must cancel itself, to the millimetre. Default off.
+    pub motor_gravity_feedforward: bool,
     /// `residual` mode: the correction added to the DOB's q̈_des per unit action,
     /// `[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]` (m/s², rad/s²).
     pub residual_scale: [f64; 6],
@@ -271,6 +279,7 @@ impl Default for ActionScaling {
             motor_center: MotorCenter::Range,
             motor_wrench_scale: None,
             motor_joint_scale: None,
+            motor_gravity_feedforward: false,
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
         }
     }
@@ -718,6 +727,12 @@ impl EnvConfig {
                     "has no meaning with `actions.motor_wrench_scale` (wrench actions are centred on hover)",
                 ));
             }
+        }
+        if self.actions.motor_gravity_feedforward && self.actions.motor_wrench_scale.is_none() {
+            return Err(Error::config(
+                "actions.motor_gravity_feedforward",
+                "needs `actions.motor_wrench_scale` (the feed-forward is a wrench about which the actions act)",
+            ));
         }
         if let Some(s) = self.actions.motor_joint_scale {
             for (k, v) in s.iter().enumerate() {

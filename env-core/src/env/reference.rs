@@ -129,9 +129,9 @@ impl Env {
                 self.data.v_obs = self.data.ctrl.velocity_estimates();
                 let rotor = self.encode_rotors(&o.inputs.rotor);
                 a[..4].copy_from_slice(&rotor);
-                let s = self.joint_scale();
-                a[4] = o.inputs.joint[0] / s[0];
-                a[5] = o.inputs.joint[1] / s[1];
+                let joints = self.encode_joints(&o.inputs.joint);
+                a[4] = joints[0];
+                a[5] = joints[1];
             }
             ActionMode::Dob => {
                 // Outer PD of eq. (20) at the control rate on the measurement and velocity
