@@ -167,7 +167,15 @@ pub fn zeta_of(q: &[f64; 8]) -> [f64; 6] {
 /// Wraps an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    use std::f64::consts::{PI, TAU};
+    let y = a + PI;
+    // `rem_euclid` (an out-of-line `fmod`) returns `y` itself on [0, τ): skip it there.
+    let r = if (0.0..TAU).contains(&y) {
+        y
+    } else {
+        y.rem_euclid(TAU)
+    };
+    let w = r - PI;
     if w <= -std::f64::consts::PI {
         w + std::f64::consts::TAU
     } else {
@@ -316,6 +324,35 @@ pub fn ik(model: &Model, target: &Pose, opts: IkOptions) -> Result<([f64; 6], Ik
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The skipped `rem_euclid` changes no bit: the wrap equals its plain form on a sweep
+    /// through several turns, the edges of the fast range and non-finite angles.
+    #[test]
+    fn wrap_angle_is_its_rem_euclid_form_bit_for_bit() {
+        use std::f64::consts::{PI, TAU};
+        let plain = |a: f64| {
+            let w = (a + PI).rem_euclid(TAU) - PI;
+            if w <= -PI { w + TAU } else { w }
+        };
+        let mut angles: Vec<f64> = (-40_000..=40_000).map(|k| k as f64 * 1.37e-3).collect();
+        for e in [-PI, PI, TAU - PI, -TAU, TAU, 0.0, -0.0, 1e-300, -1e-300] {
+            for d in [-1, 0, 1] {
+                angles.push(f64::from_bits((e.to_bits() as i64 + d) as u64));
+            }
+        }
+        angles.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e18, -1e18]);
+        for a in angles {
+            let (w, p) = (wrap_angle(a), plain(a));
+            assert!(
+                w.to_bits() == p.to_bits() || (w.is_nan() && p.is_nan()),
+                "{a}: {w} vs {p}"
+            );
+            assert!(
+                a.is_nan() || !a.is_finite() || (-PI < w && w <= PI),
+                "{a}: {w}"
+            );
+        }
+    }
     use approx::assert_relative_eq;
     use proptest::prelude::*;
 
