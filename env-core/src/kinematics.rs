@@ -336,8 +336,8 @@ mod tests {
         };
         let mut angles: Vec<f64> = (-40_000..=40_000).map(|k| k as f64 * 1.37e-3).collect();
         for e in [-PI, PI, TAU - PI, -TAU, TAU, 0.0, -0.0, 1e-300, -1e-300] {
-            for d in [-1, 0, 1] {
-                angles.push(f64::from_bits((e.to_bits() as i64 + d) as u64));
+            for d in [-1i64, 0, 1] {
+                angles.push(f64::from_bits(e.to_bits().wrapping_add_signed(d)));
             }
         }
         angles.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e18, -1e18]);

@@ -49,9 +49,13 @@ impl Env {
         let mut joint = [a[4] * s[0], a[5] * s[1]];
         if let Some(s) = self.shared.config.actions.motor_wrench_scale {
             let (thrust, n0, j0) = self.wrench_centre();
-            let torque = n0 + Vector3::new(a[1] * s[1], a[2] * s[2], a[3] * s[3]);
+            let mut torque = Vector3::new(a[1] * s[1], a[2] * s[2], a[3] * s[3]);
+            if self.shared.config.actions.motor_gravity_feedforward {
+                // (Added only here, so that without it not even a zero's sign changes.)
+                torque += n0;
+                joint = [j0[0] + joint[0], j0[1] + joint[1]];
+            }
             let rotor = mix(&self.shared.model, thrust + a[0] * s[0], &torque).rotor;
-            joint = [j0[0] + joint[0], j0[1] + joint[1]];
             return Inputs { rotor, joint };
         }
         let rotor = match self.shared.config.actions.motor_center {
