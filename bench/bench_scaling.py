@@ -143,13 +143,10 @@ def mujoco_rate(mj: mujoco.MjModel, s0: np.ndarray, n: int, threads: int, block:
     return rate
 
 
-def physics_rates(model: quadmanip.Model, mj: mujoco.MjModel, steps: int) -> tuple[float, float]:
-    s0 = np.zeros(17)
-    s0[0:3] = [0.0, 0.0, 1.5]
-    s0[3] = 1.0
-    s0[7:9] = [0.5, 0.3]
-    hover = 2.943
-    u = np.tile([hover, hover, hover, hover, 0.0, 0.0], (steps, 1))
+def physics_rates(
+    model: quadmanip.Model, mj: mujoco.MjModel, s0: np.ndarray, hover_n: float, steps: int
+) -> tuple[float, float]:
+    u = np.tile([hover_n, hover_n, hover_n, hover_n, 0.0, 0.0], (steps, 1))
     ours = steps / timed(lambda: model.rollout(s0, u, dt=0.001))
     data = mujoco.MjData(mj)
     data.qpos[:] = s0[0:9]
@@ -228,17 +225,18 @@ def main() -> None:
     rotors = cfg["rotors"]
     hover_a = 2.0 * (hover_n - rotors["thrust_min"]) / (rotors["thrust_max"] - rotors["thrust_min"]) - 1.0
 
+    # At rest 1.5 m up, level, the arm at (0.5, 0.3) rad.
+    s0 = np.zeros(17)
+    s0[0:3] = [0.0, 0.0, 1.5]
+    s0[3] = 1.0
+    s0[7:9] = [0.5, 0.3]
     physics_steps = 2_000 if args.quick else 20_000
-    ours, theirs = physics_rates(model, mj, physics_steps)
+    ours, theirs = physics_rates(model, mj, s0, hover_n, physics_steps)
     print(
         f"physics steps/s, 1 thread: quadmanip {ours:,.0f}  MuJoCo {theirs:,.0f}  ratio {ours / theirs:.2f}x",
         flush=True,
     )
 
-    s0 = np.zeros(17)
-    s0[0:3] = [0.0, 0.0, 1.5]
-    s0[3] = 1.0
-    s0[7:9] = [0.5, 0.3]
     env: dict[str, dict[str, dict[str, float]]] = {}
     mjenv: dict[str, dict[str, float]] = {}
     for t in (1, 2):

@@ -197,15 +197,22 @@ impl Sets {
     }
 }
 
-/// The four rules `(index, weight)` of the memberships `(i, μ_i)`, `(j, μ_j)` of two inputs.
+/// The four rules `(i, j, weight)` on for the memberships `(i, μ_i)`, `(j, μ_j)` of two inputs
+/// (error set i, error-rate set j).
 #[inline]
-fn rules_of((i, mi): (usize, f64), (j, mj): (usize, f64), n: usize) -> [(usize, f64); 4] {
+fn rule_weights((i, mi): (usize, f64), (j, mj): (usize, f64)) -> [(usize, usize, f64); 4] {
     [
-        (i * n + j, mi * mj),
-        (i * n + j + 1, mi * (1.0 - mj)),
-        ((i + 1) * n + j, (1.0 - mi) * mj),
-        ((i + 1) * n + j + 1, (1.0 - mi) * (1.0 - mj)),
+        (i, j, mi * mj),
+        (i, j + 1, mi * (1.0 - mj)),
+        (i + 1, j, (1.0 - mi) * mj),
+        (i + 1, j + 1, (1.0 - mi) * (1.0 - mj)),
     ]
+}
+
+/// [`rule_weights`] as `(index into the n × n rule base, weight)`.
+#[inline]
+fn rules_of(x: (usize, f64), y: (usize, f64), n: usize) -> [(usize, f64); 4] {
+    rule_weights(x, y).map(|(i, j, mu)| (i * n + j, mu))
 }
 
 /// One FMRLC channel (see the module docs).
@@ -295,17 +302,9 @@ impl FmrlcChannel {
         if let Some(rules) = self.prev_rules {
             let ye = (self.y_m - y) * self.gye;
             let yce = (self.ydot_m - v) * self.gyc;
-            // The rules of `rules_of` in its order, by their set indices.
-            let (i, mi) = sets.fuzzify(ye);
-            let (j, mj) = sets.fuzzify(yce);
             let c = &sets.centre;
             let mut p = 0.0;
-            for (a, b, mu) in [
-                (i, j, mi * mj),
-                (i, j + 1, mi * (1.0 - mj)),
-                (i + 1, j, (1.0 - mi) * mj),
-                (i + 1, j + 1, (1.0 - mi) * (1.0 - mj)),
-            ] {
+            for (a, b, mu) in rule_weights(sets.fuzzify(ye), sets.fuzzify(yce)) {
                 p += mu * (c[a] + c[b]).clamp(-1.0, 1.0);
             }
             let p = self.gp * p;

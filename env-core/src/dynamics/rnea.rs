@@ -106,6 +106,7 @@ pub fn gravity_with(
 ) -> GenVec {
     let ArmTransforms { x1, x2 } = arm;
     let a_g_body = rot_world_body.transpose() * Vector3::new(0.0, 0.0, model.config.gravity);
+    // `0 + a_g` as `rnea_with` forms it from `ν̇ = 0` (so that even the signs of zeros agree).
     let a0 = Motion::new(Vector3::zeros(), Vector3::zeros() + a_g_body);
     let a1 = x1.apply_motion(&a0);
     let a2 = x2.apply_motion(&a1);

@@ -71,23 +71,27 @@ impl Env {
         Inputs { rotor, joint }
     }
 
-    /// The rotor actions of thrusts `t` (the inverse of [`Env::decode_motor`] where the
-    /// thrusts are inside the rotors' range).
-    pub(super) fn encode_rotors(&self, t: &[f64; 4]) -> [f64; 4] {
-        if let Some(s) = self.shared.config.actions.motor_wrench_scale {
+    /// The actions of motor inputs `u` (the inverse of [`Env::decode_motor`] where the
+    /// thrusts and torques are inside the actuators' range); the operating point of wrench
+    /// coordinates is computed once for rotors and joints.
+    pub(super) fn encode_motor(&self, u: &Inputs) -> [f64; 6] {
+        let (t, s) = (&u.rotor, self.joint_scale());
+        if let Some(w) = self.shared.config.actions.motor_wrench_scale {
             // The plus-layout rotor map (SPEC §2), of which the mixer is the inverse.
             let g = &self.shared.model.config.rotors;
-            let (thrust, n0, _) = self.wrench_centre();
+            let (thrust, n0, j0) = self.wrench_centre();
             let (d, c) = (g.arm_length, g.yaw_moment_coeff);
             return [
-                (t.iter().sum::<f64>() - thrust) / s[0],
-                (d * (t[1] - t[3]) - n0.x) / s[1],
-                (d * (t[2] - t[0]) - n0.y) / s[2],
-                (c * (-t[0] + t[1] - t[2] + t[3]) - n0.z) / s[3],
+                (t.iter().sum::<f64>() - thrust) / w[0],
+                (d * (t[1] - t[3]) - n0.x) / w[1],
+                (d * (t[2] - t[0]) - n0.y) / w[2],
+                (c * (-t[0] + t[1] - t[2] + t[3]) - n0.z) / w[3],
+                (u.joint[0] - j0[0]) / s[0],
+                (u.joint[1] - j0[1]) / s[1],
             ];
         }
         let r = &self.data.model.config.rotors;
-        match self.shared.config.actions.motor_center {
+        let rotor: [f64; 4] = match self.shared.config.actions.motor_center {
             MotorCenter::Range => std::array::from_fn(|i| {
                 2.0 * (t[i] - r.thrust_min) / (r.thrust_max - r.thrust_min) - 1.0
             }),
@@ -95,19 +99,15 @@ impl Env {
                 let (hover, half) = self.hover_and_half();
                 std::array::from_fn(|i| (t[i] - hover) / half)
             }
-        }
-    }
-
-    /// The joint actions of joint torques `tau` (the inverse of [`Env::decode_motor`]'s joint
-    /// part).
-    pub(super) fn encode_joints(&self, tau: &[f64; 2]) -> [f64; 2] {
-        let s = self.joint_scale();
-        let j0 = if self.shared.config.actions.motor_gravity_feedforward {
-            self.wrench_centre().2
-        } else {
-            [0.0; 2]
         };
-        [(tau[0] - j0[0]) / s[0], (tau[1] - j0[1]) / s[1]]
+        [
+            rotor[0],
+            rotor[1],
+            rotor[2],
+            rotor[3],
+            u.joint[0] / s[0],
+            u.joint[1] / s[1],
+        ]
     }
 
     /// Wrench-coordinate `motor` actions: the collective thrust, body torques and joint
@@ -196,9 +196,8 @@ mod tests {
                     g[k]
                 );
             }
-            let a = env.encode_rotors(&u.rotor);
-            let j = env.encode_joints(&u.joint);
-            assert!(a.iter().chain(&j).all(|v| v.abs() < 1e-12), "{a:?} {j:?}");
+            let a = env.encode_motor(&u);
+            assert!(a.iter().all(|v| v.abs() < 1e-12), "{a:?}");
         }
         let mut bad = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
         bad.actions.motor_gravity_feedforward = true;

@@ -127,11 +127,7 @@ impl Env {
                     sh.spec.control_dt,
                 );
                 self.data.v_obs = self.data.ctrl.velocity_estimates();
-                let rotor = self.encode_rotors(&o.inputs.rotor);
-                a[..4].copy_from_slice(&rotor);
-                let joints = self.encode_joints(&o.inputs.joint);
-                a[4] = joints[0];
-                a[5] = joints[1];
+                a[..6].copy_from_slice(&self.encode_motor(&o.inputs));
             }
             ActionMode::Dob => {
                 // Outer PD of eq. (20) at the control rate on the measurement and velocity
