@@ -2,7 +2,9 @@
 
 1. Physics steps/s on one thread: ``Model.rollout`` (RK4 in Rust) against MuJoCo's own RK4
    (``mujoco.rollout``, C) on the MuJoCo twin of the same plant (``bench_python.py`` builds
-   it from ``Model.urdf()``; same inertias, dt = 1 ms, contacts off).
+   it from ``Model.urdf()``; same inertias, dt = 1 ms, contacts off); and 64 trajectories at
+   once, ``Model.rollout_batch`` (envs in groups of four SIMD lanes) against ``mujoco.rollout``
+   of 64 initial states, still one thread.
 2. Env steps/s of ``gym.make_vec("quadmanip/Reach-v1")`` stepped from Python, per action mode
    (``motor``, ``dob``, ``setpoint``), for N = 1, 64, 256, 1024, 4096 envs on 1 and 2 Rust
    threads (a 50 Hz env step is 20 RK4 steps at 1 kHz, plus the DOB in ``dob`` and
@@ -158,6 +160,24 @@ def physics_rates(
     return ours, theirs
 
 
+def batch_rates(
+    model: quadmanip.Model, mj: mujoco.MjModel, s0: np.ndarray, hover_n: float, b: int, steps: int
+) -> tuple[float, float]:
+    """B trajectories at once on one thread: ``Model.rollout_batch`` (groups of envs in SIMD
+    lanes) against ``mujoco.rollout`` of B initial states, the same start and inputs."""
+    u = np.tile([hover_n, hover_n, hover_n, hover_n, 0.0, 0.0], (b, steps, 1))
+    x0 = np.tile(s0, (b, 1))
+    ours = b * steps / timed(lambda: model.rollout_batch(x0, u, dt=0.001))
+    data = mujoco.MjData(mj)
+    data.qpos[:] = s0[0:9]
+    data.qvel[:] = s0[9:17]
+    init = np.zeros((b, mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+    for row in init:
+        mujoco.mj_getState(mj, data, row, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    theirs = b * steps / timed(lambda: mj_rollout.rollout(mj, data, init, u))
+    return ours, theirs
+
+
 def commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
@@ -176,6 +196,13 @@ def markdown(r: dict) -> str:
         f"| physics steps/s, RK4, 1 thread (`Model.rollout` vs `mujoco.rollout`) | {r['physics']['quadmanip']:,.0f} "
         f"| {r['physics']['mujoco']:,.0f} | **{r['physics']['quadmanip'] / r['physics']['mujoco']:.1f}×** |",
     ]
+    if "physics_batch" in r:
+        pb = r["physics_batch"]
+        lines.append(
+            f"| physics steps/s, RK4, 1 thread, {pb['trajectories']} trajectories at once "
+            f"(`Model.rollout_batch` vs `mujoco.rollout`) | {pb['quadmanip']:,.0f} | {pb['mujoco']:,.0f} "
+            f"| **{pb['quadmanip'] / pb['mujoco']:.1f}×** |"
+        )
     for t in (1, 2):
         for n in r["sizes"]:
             ours = r["env"]["motor"][str(t)][str(n)]
@@ -236,6 +263,13 @@ def main() -> None:
         f"physics steps/s, 1 thread: quadmanip {ours:,.0f}  MuJoCo {theirs:,.0f}  ratio {ours / theirs:.2f}x",
         flush=True,
     )
+    trajectories = 64
+    b_ours, b_theirs = batch_rates(model, mj, s0, hover_n, trajectories, physics_steps // trajectories * 4)
+    print(
+        f"physics steps/s, 1 thread, {trajectories} at once: quadmanip {b_ours:,.0f}  MuJoCo {b_theirs:,.0f}  "
+        f"ratio {b_ours / b_theirs:.2f}x",
+        flush=True,
+    )
 
     env: dict[str, dict[str, dict[str, float]]] = {}
     mjenv: dict[str, dict[str, float]] = {}
@@ -261,6 +295,7 @@ def main() -> None:
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "sizes": sizes,
         "physics": {"quadmanip": ours, "mujoco": theirs},
+        "physics_batch": {"quadmanip": b_ours, "mujoco": b_theirs, "trajectories": trajectories},
         "env": env,
         "mujoco_env": mjenv,
     }

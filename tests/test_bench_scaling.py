@@ -25,13 +25,14 @@ def test_quick_run_writes_every_rate(tmp_path: Path) -> None:
     )
     r = json.loads(out.read_text())
     assert r["physics"]["quadmanip"] > 0 and r["physics"]["mujoco"] > 0
+    assert r["physics_batch"]["quadmanip"] > 0 and r["physics_batch"]["mujoco"] > 0
     assert set(r["env"]) == {"motor", "dob", "setpoint"}
     for mode in r["env"].values():
         for t in ("1", "2"):
             assert all(mode[t][str(n)] > 0 for n in r["sizes"])
     assert all(r["mujoco_env"][t][str(n)] > 0 for t in ("1", "2") for n in r["sizes"])
     block = bench_scaling.markdown(r)
-    assert "| physics steps/s" in block and f"N = {r['sizes'][-1]}" in block
+    assert "| physics steps/s" in block and "trajectories at once" in block and f"N = {r['sizes'][-1]}" in block
 
 
 def test_the_readme_block_is_replaced_in_place(tmp_path: Path) -> None:

@@ -7,13 +7,17 @@ use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Instant;
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadmanip_core::Model;
 use quadmanip_core::control::{
     DobController, DobGains, DobOutput, FmrlcController, FmrlcGains, ZetaTrajectory,
 };
-use quadmanip_core::dynamics::{GenVec, Inputs, State, Wrench, crba, rk4_step, state_derivative};
+use quadmanip_core::dynamics::group::{PlantLanes, rk4_step_group};
+use quadmanip_core::dynamics::{
+    GenVec, Inputs, ModelAt, State, Wrench, crba, rk4_step, state_derivative,
+};
 use quadmanip_core::sim::{Sim, SimConfig};
 
 fn state() -> State {
@@ -78,6 +82,28 @@ fn bench(c: &mut Criterion) {
             )
         })
     });
+    // The same step for a group of envs in lanes (`dynamics::group`), per group: divide by
+    // the width for the time per env-step (throughput counts envs).
+    fn grouped<const N: usize>(g: &mut BenchmarkGroup<'_, WallTime>, model: &Model, x: State) {
+        let plants = [ModelAt {
+            model,
+            payload_kg: 0.0,
+        }; N];
+        let lanes = PlantLanes::new(&plants);
+        let us = [Inputs {
+            rotor: [3.0, 3.1, 2.9, 3.0],
+            joint: [0.05, -0.02],
+        }; N];
+        let xs = [x; N];
+        let ext = [Wrench::default(); N];
+        g.throughput(Throughput::Elements(N as u64));
+        g.bench_function(format!("rk4_step_1khz_group{N}"), |b| {
+            b.iter(|| rk4_step_group(&lanes, black_box(&xs), |_| us, &ext, 1e-3, true))
+        });
+        g.throughput(Throughput::Elements(1));
+    }
+    grouped::<4>(&mut g, &model, x);
+    grouped::<8>(&mut g, &model, x);
     let mut sim = Sim::new(Arc::new(Model::qms()), SimConfig::default(), x).unwrap();
     g.bench_function("sim_step_1khz", |b| {
         b.iter(|| {

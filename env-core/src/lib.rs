@@ -25,6 +25,7 @@ pub mod env;
 pub mod error;
 pub mod eval;
 pub mod kinematics;
+pub mod lanes;
 pub mod model;
 pub mod output;
 pub mod render;

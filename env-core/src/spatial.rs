@@ -7,49 +7,54 @@
 //! in P-coordinates; motion vectors map as `ω_C = E ω_P`, `v_C = E (v_P − r × ω_P)`.
 //! A rigid body's [`Inertia`] is kept as mass, first moment `h = m c` and the rotational
 //! inertia about the frame origin, so composite bodies are plain sums.
+//!
+//! The types are generic over the [`Real`] lane type (default `f64`): the dynamics run one
+//! env on `f64` and a group of envs on [`crate::lanes::Lanes`] through the same code.
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::lanes::Real;
+
 /// Spatial motion vector `[ω; v]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Motion {
+pub struct Motion<T: Real = f64> {
     /// Angular part ω.
-    pub ang: Vector3<f64>,
+    pub ang: Vector3<T>,
     /// Linear part: velocity of the frame's origin.
-    pub lin: Vector3<f64>,
+    pub lin: Vector3<T>,
 }
 
 /// Spatial force vector `[n; f]` (moment about the frame origin; force).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Force {
+pub struct Force<T: Real = f64> {
     /// Moment about the frame origin.
-    pub ang: Vector3<f64>,
+    pub ang: Vector3<T>,
     /// Force.
-    pub lin: Vector3<f64>,
+    pub lin: Vector3<T>,
 }
 
 /// Spatial rigid-body inertia about a frame's origin, in that frame's coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Inertia {
+pub struct Inertia<T: Real = f64> {
     /// Mass m (kg).
-    pub mass: f64,
+    pub mass: T,
     /// First moment of mass h = m·c, c the centre of mass (kg·m).
-    pub h: Vector3<f64>,
+    pub h: Vector3<T>,
     /// Rotational inertia about the frame origin (kg·m²).
-    pub rot: Matrix3<f64>,
+    pub rot: Matrix3<T>,
 }
 
 /// Spatial inertia of a body whose centre of mass lies on its frame's x axis and whose
 /// rotational inertia about the frame origin is diagonal: the DH links of the arm (and the
 /// payload point mass at the end-effector). `I·m` costs a third of the general product.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AxialInertia {
+pub struct AxialInertia<T: Real = f64> {
     /// Mass m (kg).
-    pub mass: f64,
+    pub mass: T,
     /// First moment along x, `m·c_x` (kg·m).
-    pub hx: f64,
+    pub hx: T,
     /// Diagonal of the rotational inertia about the frame origin (kg·m²).
-    pub diag: Vector3<f64>,
+    pub diag: Vector3<T>,
 }
 
 impl AxialInertia {
@@ -87,9 +92,12 @@ impl AxialInertia {
             diag: self.diag + k * other.diag,
         }
     }
+}
+
+impl<T: Real> AxialInertia<T> {
     /// `I · m` (as [`Inertia::mul_motion`]).
-    #[inline]
-    pub fn mul_motion(&self, m: &Motion) -> Force {
+    #[inline(always)]
+    pub fn mul_motion(&self, m: &Motion<T>) -> Force<T> {
         let hx = self.hx;
         Force {
             ang: Vector3::new(
@@ -108,54 +116,54 @@ impl AxialInertia {
 
 /// Coordinate transform from a parent frame to a child frame (see module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Transform {
+pub struct Transform<T: Real = f64> {
     /// E: parent coordinates → child coordinates.
-    pub rot: Matrix3<f64>,
+    pub rot: Matrix3<T>,
     /// r: position of the child origin in parent coordinates.
-    pub pos: Vector3<f64>,
+    pub pos: Vector3<T>,
 }
 
-impl Motion {
+impl<T: Real> Motion<T> {
     /// From angular and linear parts.
-    #[inline]
-    pub fn new(ang: Vector3<f64>, lin: Vector3<f64>) -> Self {
+    #[inline(always)]
+    pub fn new(ang: Vector3<T>, lin: Vector3<T>) -> Self {
         Self { ang, lin }
     }
     /// Motion cross product `self × m` (derivative of a motion vector in a moving frame).
-    #[inline]
-    pub fn cross_motion(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn cross_motion(&self, m: &Motion<T>) -> Motion<T> {
         Motion {
             ang: self.ang.cross(&m.ang),
             lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang),
         }
     }
     /// Force cross product `self ×* f`.
-    #[inline]
-    pub fn cross_force(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn cross_force(&self, f: &Force<T>) -> Force<T> {
         Force {
             ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin),
             lin: self.ang.cross(&f.lin),
         }
     }
     /// Scalar product with a force (power).
-    #[inline]
-    pub fn dot(&self, f: &Force) -> f64 {
+    #[inline(always)]
+    pub fn dot(&self, f: &Force<T>) -> T {
         self.ang.dot(&f.ang) + self.lin.dot(&f.lin)
     }
 }
 
-impl std::ops::Add for Motion {
-    type Output = Motion;
-    #[inline]
-    fn add(self, o: Motion) -> Motion {
+impl<T: Real> std::ops::Add for Motion<T> {
+    type Output = Motion<T>;
+    #[inline(always)]
+    fn add(self, o: Motion<T>) -> Motion<T> {
         Motion::new(self.ang + o.ang, self.lin + o.lin)
     }
 }
 
-impl std::ops::Add for Force {
-    type Output = Force;
-    #[inline]
-    fn add(self, o: Force) -> Force {
+impl<T: Real> std::ops::Add for Force<T> {
+    type Output = Force<T>;
+    #[inline(always)]
+    fn add(self, o: Force<T>) -> Force<T> {
         Force {
             ang: self.ang + o.ang,
             lin: self.lin + o.lin,
@@ -163,10 +171,10 @@ impl std::ops::Add for Force {
     }
 }
 
-impl std::ops::Sub for Force {
-    type Output = Force;
-    #[inline]
-    fn sub(self, o: Force) -> Force {
+impl<T: Real> std::ops::Sub for Force<T> {
+    type Output = Force<T>;
+    #[inline(always)]
+    fn sub(self, o: Force<T>) -> Force<T> {
         Force {
             ang: self.ang - o.ang,
             lin: self.lin - o.lin,
@@ -199,14 +207,6 @@ impl Inertia {
         s.rot += i_com;
         s
     }
-    /// `I · m`: momentum of a body moving with `m`.
-    #[inline]
-    pub fn mul_motion(&self, m: &Motion) -> Force {
-        Force {
-            ang: self.rot * m.ang + self.h.cross(&m.lin),
-            lin: self.mass * m.lin - self.h.cross(&m.ang),
-        }
-    }
     /// Kinetic energy ½ mᵀ I m.
     #[inline]
     pub fn kinetic_energy(&self, m: &Motion) -> f64 {
@@ -222,10 +222,21 @@ impl Inertia {
     }
 }
 
-impl std::ops::Add for Inertia {
-    type Output = Inertia;
-    #[inline]
-    fn add(self, o: Inertia) -> Inertia {
+impl<T: Real> Inertia<T> {
+    /// `I · m`: momentum of a body moving with `m`.
+    #[inline(always)]
+    pub fn mul_motion(&self, m: &Motion<T>) -> Force<T> {
+        Force {
+            ang: self.rot * m.ang + self.h.cross(&m.lin),
+            lin: m.lin * self.mass - self.h.cross(&m.ang),
+        }
+    }
+}
+
+impl<T: Real> std::ops::Add for Inertia<T> {
+    type Output = Inertia<T>;
+    #[inline(always)]
+    fn add(self, o: Inertia<T>) -> Inertia<T> {
         Inertia {
             mass: self.mass + o.mass,
             h: self.h + o.h,
@@ -251,17 +262,20 @@ impl Transform {
             pos: p,
         }
     }
+}
+
+impl<T: Real> Transform<T> {
     /// Motion vector from parent to child coordinates.
-    #[inline]
-    pub fn apply_motion(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn apply_motion(&self, m: &Motion<T>) -> Motion<T> {
         Motion {
             ang: self.rot * m.ang,
             lin: self.rot * (m.lin - self.pos.cross(&m.ang)),
         }
     }
     /// Force vector from child to parent coordinates (`Xᵀ f`).
-    #[inline]
-    pub fn inv_apply_force(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn inv_apply_force(&self, f: &Force<T>) -> Force<T> {
         let lin = self.rot.transpose() * f.lin;
         Force {
             ang: self.rot.transpose() * f.ang + self.pos.cross(&lin),
@@ -272,33 +286,34 @@ impl Transform {
     ///
     /// With `h' = Eᵀh` and the identity `[a]×[b]× = b aᵀ − (a·b)·1`:
     /// `I_P = Eᵀ I E + m(|r|²·1 − r rᵀ) + 2(r·h')·1 − r h'ᵀ − h' rᵀ`.
-    #[inline]
-    pub fn inv_apply_inertia(&self, i: &Inertia) -> Inertia {
+    #[inline(always)]
+    pub fn inv_apply_inertia(&self, i: &Inertia<T>) -> Inertia<T> {
         self.inv_apply_inertia_parts(i.mass, &i.h, &(i.rot * self.rot))
     }
 
     /// [`Self::inv_apply_inertia`] for an [`AxialInertia`] (`I E` is a row scaling).
-    #[inline]
-    pub fn inv_apply_axial(&self, i: &AxialInertia) -> Inertia {
+    #[inline(always)]
+    pub fn inv_apply_axial(&self, i: &AxialInertia<T>) -> Inertia<T> {
         let mut t = self.rot;
         for k in 0..3 {
             for j in 0..3 {
                 t[(k, j)] *= i.diag[k];
             }
         }
-        self.inv_apply_inertia_parts(i.mass, &Vector3::new(i.hx, 0.0, 0.0), &t)
+        self.inv_apply_inertia_parts(i.mass, &Vector3::new(i.hx, T::zero(), T::zero()), &t)
     }
 
     /// The congruence given `t = I·E` (symmetric `I`): only the upper triangle of `Eᵀ t`.
-    #[inline]
-    fn inv_apply_inertia_parts(&self, m: f64, h_child: &Vector3<f64>, t: &Matrix3<f64>) -> Inertia {
+    #[inline(always)]
+    fn inv_apply_inertia_parts(&self, m: T, h_child: &Vector3<T>, t: &Matrix3<T>) -> Inertia<T> {
         let e = &self.rot;
         let h = e.tr_mul(h_child);
         let r = &self.pos;
-        let col = |x: &Matrix3<f64>, k: usize| Vector3::new(x[(0, k)], x[(1, k)], x[(2, k)]);
+        let col = |x: &Matrix3<T>, k: usize| Vector3::new(x[(0, k)], x[(1, k)], x[(2, k)]);
         let (e0, e1, e2) = (col(e, 0), col(e, 1), col(e, 2));
         let (t0, t1, t2) = (col(t, 0), col(t, 1), col(t, 2));
-        let diag = m * r.norm_squared() + 2.0 * r.dot(&h);
+        // |r|² as nalgebra's `norm_squared` sums it (x² + y² + z²).
+        let diag = m * r.dot(r) + T::splat(2.0) * r.dot(&h);
         // Off-diagonal correction −m r_a r_b − r_a h_b − h_a r_b, and the diagonal one.
         let corr = |a: usize, b: usize| -(m * r[a] + h[a]) * r[b] - r[a] * h[b];
         let s00 = e0.dot(&t0) + corr(0, 0) + diag;
@@ -309,14 +324,14 @@ impl Transform {
         let s12 = e1.dot(&t2) + corr(1, 2);
         Inertia {
             mass: m,
-            h: h + m * r,
+            h: h + r * m,
             rot: Matrix3::new(s00, s01, s02, s01, s11, s12, s02, s12, s22),
         }
     }
 }
 
 /// Skew-symmetric matrix `[a]×` with `[a]× b = a × b`.
-#[inline]
+#[inline(always)]
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }

@@ -20,7 +20,7 @@ use nalgebra::{Matrix3, Vector3};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
-    PyUntypedArrayMethods,
+    PyReadonlyArray3, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -797,6 +797,59 @@ impl PyModel {
                 .map_err(|e| input_err("rollout", e.to_string()))?;
             let model = &self.model;
             py.detach(|| dynamics::rollout(model, payload, &x0, u, dt, out))
+                .map_err(py_err)?;
+            drop(rw);
+            Ok(result)
+        })
+    }
+    /// RK4 rollouts of B trajectories at once: states (B, T+1, 17) from `states0` (B, 17)
+    /// under `inputs` (B, T, 6), stepped several per instruction (`dynamics::group`), each
+    /// bit for bit its own `rollout`.
+    #[pyo3(signature = (states0, inputs, dt = 0.001, payload_kg = 0.0))]
+    fn rollout_batch<'py>(
+        &self,
+        py: Python<'py>,
+        states0: PyReadonlyArray2<'py, f64>,
+        inputs: PyReadonlyArray3<'py, f64>,
+        dt: f64,
+        payload_kg: f64,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        guarded(|| {
+            let (s0, shape) = (states0.shape(), inputs.shape());
+            if s0[1] != 17 {
+                return Err(input_err(
+                    "states0",
+                    format!("expected shape (B, 17), got {s0:?}"),
+                ));
+            }
+            if shape[0] != s0[0] || shape[2] != 6 {
+                return Err(input_err(
+                    "inputs",
+                    format!("expected shape ({}, T, 6), got {shape:?}", s0[0]),
+                ));
+            }
+            if !(dt.is_finite() && dt > 0.0 && dt <= 0.05) {
+                return Err(input_err("dt", format!("must be in (0, 0.05], got {dt}")));
+            }
+            let payload = check_payload(payload_kg)?;
+            let x0 = states0
+                .as_array()
+                .rows()
+                .into_iter()
+                .enumerate()
+                .map(|(b, r)| {
+                    State::from_slice(&r.to_vec())
+                        .map_err(|e| input_err(&format!("states0[{b}]"), e.to_string()))
+                })
+                .collect::<PyResult<Vec<State>>>()?;
+            let u: Vec<f64> = inputs.as_array().iter().copied().collect();
+            let result = PyArray3::<f64>::zeros(py, [shape[0], shape[1] + 1, 17], false);
+            let mut rw = result.readwrite();
+            let out = rw
+                .as_slice_mut()
+                .map_err(|e| input_err("rollout_batch", e.to_string()))?;
+            let model = &self.model;
+            py.detach(|| dynamics::group::rollout_batch(model, payload, &x0, &u, dt, out))
                 .map_err(py_err)?;
             drop(rw);
             Ok(result)

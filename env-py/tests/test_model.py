@@ -153,6 +153,34 @@ def test_rollout_hover_and_shapes(model):
     assert np.abs(traj[-1, 12:17]).max() < 1e-9
 
 
+def test_rollout_batch_is_each_rollout_bit_for_bit(model):
+    """B trajectories stepped in SIMD groups of four (7 = a group and a partial one) are
+    exactly the single rollouts; bad shapes and non-finite values are typed errors."""
+    rng = np.random.default_rng(5)
+    b, t = 7, 300
+    x0 = np.zeros((b, 17))
+    x0[:, 0:3] = rng.uniform(-1, 1, (b, 3))
+    x0[:, 3] = 1.0
+    x0[:, 7] = rng.uniform(0.5, 2.5, b)
+    u = np.zeros((b, t, 6))
+    u[..., :4] = 1.2 * 9.81 / 4 * (1 + 0.1 * rng.standard_normal((b, t, 4)))
+    u[..., 4:] = 0.2 * rng.standard_normal((b, t, 2))
+    out = model.rollout_batch(x0, u, dt=0.001, payload_kg=0.05)
+    assert out.shape == (b, t + 1, 17)
+    for j in range(b):
+        assert np.array_equal(out[j], model.rollout(x0[j], u[j], dt=0.001, payload_kg=0.05)), j
+    with pytest.raises(errors.InvalidInputError, match="states0"):
+        model.rollout_batch(x0[:, :16], u)
+    with pytest.raises(errors.InvalidInputError, match="inputs"):
+        model.rollout_batch(x0, u[:3])
+    with pytest.raises(errors.InvalidInputError):
+        model.rollout_batch(x0[0], u)
+    bad = u.copy()
+    bad[2, 9, 5] = np.inf
+    with pytest.raises(errors.InvalidInputError, match="trajectory 2, step 9, input 5"):
+        model.rollout_batch(x0, bad)
+
+
 def test_urdf_and_config_round_trip(model):
     urdf = model.urdf(0.1)
     assert "<robot" in urdf and "joint2" in urdf

@@ -3,8 +3,9 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-use super::{ArmTransforms, MassMatrix, arm_transforms};
+use super::{ArmTransforms, MassMatrix, ModelAt, Plant, arm_transforms};
 use crate::kinematics::{EulerTrig, rot_zyx};
+use crate::lanes::Real;
 use crate::model::Model;
 use crate::spatial::{Force, Inertia, skew};
 
@@ -25,14 +26,14 @@ pub fn crba_with(model: &Model, payload_kg: f64, arm: &ArmTransforms) -> MassMat
 /// `Ic_j·S_j` carried to {B}, `D` is the 2×2 joint block. The forward dynamics solve works
 /// on these directly ([`super::linalg::solve_parts`]) instead of an assembled 8×8 matrix.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MassParts {
+pub struct MassParts<T: Real = f64> {
     /// Composite inertia of vehicle, arm and payload in {B}: `A = [[m·1, −[h]×], [[h]×, I_o]]`.
-    pub base: Inertia,
+    pub base: Inertia<T>,
     /// Columns 6 and 7 of `M` above the joint block, as body-frame forces `[n; f]`
     /// (rows 0..3 of the column are `lin`, rows 3..6 are `ang`).
-    pub cols: [Force; 2],
+    pub cols: [Force<T>; 2],
     /// `[M66, M67, M77]`.
-    pub joint: [f64; 3],
+    pub joint: [T; 3],
 }
 
 impl MassParts {
@@ -69,18 +70,25 @@ impl MassParts {
 /// The blocks of `M(q)` (Featherstone, Table 6.2, with the joint axes the local z).
 #[inline]
 pub fn crba_parts(model: &Model, payload_kg: f64, arm: &ArmTransforms) -> MassParts {
+    crba_parts_of(&ModelAt { model, payload_kg }, arm)
+}
+
+/// [`crba_parts`] over a lane type.
+#[inline(always)]
+pub fn crba_parts_of<T: Real>(plant: &impl Plant<T>, arm: &ArmTransforms<T>) -> MassParts<T> {
     let ArmTransforms { x1, x2 } = arm;
-    let ic2 = model.link2_with_payload_axial(payload_kg);
-    let ic1 = model.inertia_link1 + x2.inv_apply_axial(&ic2);
-    let ic0 = model.inertia_base + x1.inv_apply_inertia(&ic1);
+    let zero = T::zero();
+    let ic2 = plant.link2_axial();
+    let ic1 = *plant.inertia_link1() + x2.inv_apply_axial(&ic2);
+    let ic0 = *plant.inertia_base() + x1.inv_apply_inertia(&ic1);
     // F = Ic_j·S_j with S_j the unit rotation about z of {Jj}.
-    let unit_z_force = |ic: &Inertia| Force {
+    let unit_z_force = |ic: &Inertia<T>| Force {
         ang: ic.rot.column(2).into_owned(),
-        lin: Vector3::new(-ic.h.y, ic.h.x, 0.0),
+        lin: Vector3::new(-ic.h.y, ic.h.x, zero),
     };
     let f2 = Force {
-        ang: Vector3::new(0.0, 0.0, ic2.diag.z),
-        lin: Vector3::new(0.0, ic2.hx, 0.0),
+        ang: Vector3::new(zero, zero, ic2.diag.z),
+        lin: Vector3::new(zero, ic2.hx, zero),
     };
     let f2_in_1 = x2.inv_apply_force(&f2);
     let f2_in_0 = x1.inv_apply_force(&f2_in_1);

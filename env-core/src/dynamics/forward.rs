@@ -11,9 +11,11 @@
 use nalgebra::{Matrix3, SVector, Vector3};
 
 use super::{
-    GenVec, Inputs, NX, State, Wrench, arm_transforms, crba::crba_parts, generalized_force,
-    linalg::solve_parts, rnea::bias_with,
+    Actuation, ExtWrench, GenVec, GenVecOf, Inputs, ModelAt, NX, Plant, State, StateVec, Wrench,
+    arm_transforms, arm_transforms_of, crba::crba_parts, crba::crba_parts_of, generalized_force_of,
+    linalg::solve_parts, linalg::solve_parts_of, rnea::bias_of, rnea::bias_with,
 };
+use crate::lanes::{Mask, Real};
 use crate::model::Model;
 
 /// The state derivative together with the generalised acceleration it came from.
@@ -52,28 +54,73 @@ pub fn state_derivative(
     ext: &Wrench,
     gravity: bool,
 ) -> Option<Derivative> {
-    let q = x.quaternion();
-    let r = nalgebra::UnitQuaternion::new_unchecked(q)
-        .to_rotation_matrix()
-        .into_inner();
-    let theta = x.theta();
-    let td = x.theta_dot();
-    let v_world = x.vel_world();
-    let omega = x.omega_body();
-    let v_b = r.transpose() * v_world;
-    let nu = GenVec::from([v_b.x, v_b.y, v_b.z, omega.x, omega.y, omega.z, td[0], td[1]]);
-    let tau = generalized_force(model, &r, theta, td, inputs, ext);
-    let nu_dot = forward_dynamics(model, payload_kg, &r, theta, &nu, &tau, gravity)?;
+    let (x_dot, nu_dot, ok) = state_derivative_of(
+        &ModelAt { model, payload_kg },
+        &x.0,
+        &Actuation::from(*inputs),
+        &ExtWrench::from(ext),
+        gravity,
+    );
+    ok.then_some(Derivative { x_dot, nu_dot })
+}
 
-    let mut xd = SVector::<f64, NX>::zeros();
+/// The rotation body → world of the packed state's quaternion, as nalgebra's
+/// `UnitQuaternion::to_rotation_matrix` forms it (same products in the same order).
+#[inline(always)]
+fn rotation_of_quaternion<T: Real>(w: T, i: T, j: T, k: T) -> Matrix3<T> {
+    let two = T::splat(2.0);
+    let (ww, ii, jj, kk) = (w * w, i * i, j * j, k * k);
+    let ij = i * j * two;
+    let wk = w * k * two;
+    let wj = w * j * two;
+    let ik = i * k * two;
+    let jk = j * k * two;
+    let wi = w * i * two;
+    Matrix3::new(
+        ww + ii - jj - kk,
+        ij - wk,
+        wj + ik,
+        wk + ij,
+        ww - ii + jj - kk,
+        jk - wi,
+        ik - wj,
+        wi + jk,
+        ww - ii - jj + kk,
+    )
+}
+
+/// [`state_derivative`] over a lane type: `(ẋ, ν̇, lanes where M is positive definite)`.
+#[inline(always)]
+pub fn state_derivative_of<T: Real>(
+    plant: &impl Plant<T>,
+    x: &StateVec<T>,
+    inputs: &Actuation<T>,
+    ext: &ExtWrench<T>,
+    gravity: bool,
+) -> (StateVec<T>, GenVecOf<T>, T::Mask) {
+    let (w, i, j, k) = (x[3], x[4], x[5], x[6]);
+    let r = rotation_of_quaternion(w, i, j, k);
+    let theta = [x[7], x[8]];
+    let td = [x[15], x[16]];
+    let v_world = Vector3::new(x[9], x[10], x[11]);
+    let omega = Vector3::new(x[12], x[13], x[14]);
+    let v_b = r.transpose() * v_world;
+    let nu = GenVecOf::from([v_b.x, v_b.y, v_b.z, omega.x, omega.y, omega.z, td[0], td[1]]);
+    let tau = generalized_force_of(plant, &r, theta, td, inputs, ext);
+    let arm = arm_transforms_of(plant, theta);
+    let m = crba_parts_of(plant, &arm);
+    let h = bias_of(plant, &arm, &r, &nu, gravity);
+    let (nu_dot, ok) = solve_parts_of(&m, &(tau - h));
+
+    let half = T::splat(0.5);
+    let mut xd = StateVec::<T>::zeros();
     xd.fixed_rows_mut::<3>(0).copy_from(&v_world);
     // q̇ = ½ q ⊗ (0, ω)
-    let (w, i, j, k) = (q.w, q.i, q.j, q.k);
     let (ox, oy, oz) = (omega.x, omega.y, omega.z);
-    xd[3] = 0.5 * (-i * ox - j * oy - k * oz);
-    xd[4] = 0.5 * (w * ox + j * oz - k * oy);
-    xd[5] = 0.5 * (w * oy + k * ox - i * oz);
-    xd[6] = 0.5 * (w * oz + i * oy - j * ox);
+    xd[3] = half * (-i * ox - j * oy - k * oz);
+    xd[4] = half * (w * ox + j * oz - k * oy);
+    xd[5] = half * (w * oy + k * ox - i * oz);
+    xd[6] = half * (w * oz + i * oy - j * ox);
     xd[7] = td[0];
     xd[8] = td[1];
     let vdot_b = Vector3::new(nu_dot[0], nu_dot[1], nu_dot[2]);
@@ -84,7 +131,7 @@ pub fn state_derivative(
     xd[14] = nu_dot[5];
     xd[15] = nu_dot[6];
     xd[16] = nu_dot[7];
-    Some(Derivative { x_dot: xd, nu_dot })
+    (xd, nu_dot, ok)
 }
 
 /// One classical RK4 step of length `dt`. `inputs_at(s)` gives the (saturated) inputs at
@@ -100,26 +147,54 @@ pub fn rk4_step(
     dt: f64,
     gravity: bool,
 ) -> Option<State> {
+    let (next, ok) = rk4_step_of(
+        &ModelAt { model, payload_kg },
+        &x.0,
+        |s| Actuation::from(inputs_at(s)),
+        &ExtWrench::from(ext),
+        dt,
+        gravity,
+    );
+    ok.then_some(State(next))
+}
+
+/// [`rk4_step`] over a lane type: the new state and the lanes where it is valid (the
+/// dynamics stayed positive definite and every component is finite; elsewhere the values are
+/// meaningless).
+#[inline(always)]
+pub fn rk4_step_of<T: Real>(
+    plant: &impl Plant<T>,
+    x: &StateVec<T>,
+    inputs_at: impl Fn(f64) -> Actuation<T>,
+    ext: &ExtWrench<T>,
+    dt: f64,
+    gravity: bool,
+) -> (StateVec<T>, T::Mask) {
     let h2 = 0.5 * dt;
+    let (h2t, dtt, two) = (T::splat(h2), T::splat(dt), T::splat(2.0));
     let u0 = inputs_at(0.0);
     let um = inputs_at(h2);
     let u1 = inputs_at(dt);
-    let k1 = state_derivative(model, payload_kg, x, &u0, ext, gravity)?.x_dot;
-    let x2 = State(x.0 + h2 * k1);
-    let k2 = state_derivative(model, payload_kg, &x2, &um, ext, gravity)?.x_dot;
-    let x3 = State(x.0 + h2 * k2);
-    let k3 = state_derivative(model, payload_kg, &x3, &um, ext, gravity)?.x_dot;
-    let x4 = State(x.0 + dt * k3);
-    let k4 = state_derivative(model, payload_kg, &x4, &u1, ext, gravity)?.x_dot;
-    let mut next = State(x.0 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4));
-    let n = next.0.fixed_rows::<4>(3).norm();
-    if !(n.is_finite() && n > 0.0) {
-        return None;
-    }
+    let (k1, _, ok1) = state_derivative_of(plant, x, &u0, ext, gravity);
+    let x2 = x + k1 * h2t;
+    let (k2, _, ok2) = state_derivative_of(plant, &x2, &um, ext, gravity);
+    let x3 = x + k2 * h2t;
+    let (k3, _, ok3) = state_derivative_of(plant, &x3, &um, ext, gravity);
+    let x4 = x + k3 * dtt;
+    let (k4, _, ok4) = state_derivative_of(plant, &x4, &u1, ext, gravity);
+    let mut next = x + (k1 + k2 * two + k3 * two + k4) * T::splat(dt / 6.0);
+    // |q| as nalgebra's `norm` sums a 4-vector: (q0² + q2²) + (q1² + q3²).
+    let sq = |v: T| v * v;
+    let n = ((sq(next[3]) + sq(next[5])) + (sq(next[4]) + sq(next[6]))).sqrt();
+    let mut ok = ok1.and(ok2).and(ok3).and(ok4);
+    ok = ok.and(n.finite()).and(n.gt(T::zero()));
     for k in 3..7 {
-        next.0[k] /= n;
+        next[k] /= n;
     }
-    next.is_finite().then_some(next)
+    for v in next.iter() {
+        ok = ok.and(v.finite());
+    }
+    (next, ok)
 }
 
 /// An RK4 rollout at step `dt` from `x0` under `inputs` (rows of `[F1, F2, F3, F4, τ1, τ2]`,

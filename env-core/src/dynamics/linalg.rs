@@ -11,18 +11,19 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{GenVec, MassMatrix, NV, crba::MassParts};
+use super::{GenVec, GenVecOf, MassMatrix, NV, crba::MassParts};
+use crate::lanes::{Mask, Real};
 use crate::spatial::{Force, Inertia};
 
 /// `A⁻¹ y` for the base block, given `1/m`, `c` and `I_c⁻¹`.
-#[inline]
-fn base_inverse_apply(
-    inv_m: f64,
-    c: &Vector3<f64>,
-    ic_inv: &Matrix3<f64>,
-    y_f: &Vector3<f64>,
-    y_n: &Vector3<f64>,
-) -> (Vector3<f64>, Vector3<f64>) {
+#[inline(always)]
+fn base_inverse_apply<T: Real>(
+    inv_m: T,
+    c: &Vector3<T>,
+    ic_inv: &Matrix3<T>,
+    y_f: &Vector3<T>,
+    y_n: &Vector3<T>,
+) -> (Vector3<T>, Vector3<T>) {
     let w = ic_inv * (y_n - c.cross(y_f));
     (y_f * inv_m + c.cross(&w), w)
 }
@@ -52,11 +53,18 @@ pub fn solve_mass_matrix(m: &MassMatrix, b: &GenVec) -> Option<GenVec> {
 /// not positive definite.
 #[inline]
 pub fn solve_parts(p: &MassParts, b: &GenVec) -> Option<GenVec> {
+    let (x, ok) = solve_parts_of(p, b);
+    ok.then_some(x)
+}
+
+/// [`solve_parts`] over a lane type: the solution and the lanes where `M` is positive
+/// definite (elsewhere the values are meaningless).
+#[inline(always)]
+pub fn solve_parts_of<T: Real>(p: &MassParts<T>, b: &GenVecOf<T>) -> (GenVecOf<T>, T::Mask) {
+    let (zero, one) = (T::zero(), T::one());
     let mass = p.base.mass;
-    if !(mass > 0.0 && mass.is_finite()) {
-        return None;
-    }
-    let inv_m = 1.0 / mass;
+    let mut ok = mass.gt(zero).and(mass.finite());
+    let inv_m = one / mass;
     let h = p.base.h;
     let c = h * inv_m;
     // I_c = I_o + m [c]×[c]× = I_o + c hᵀ − (c·h)·1.
@@ -77,10 +85,12 @@ pub fn solve_parts(p: &MassParts, b: &GenVec) -> Option<GenVec> {
     let c01 = cc * e - bb * f;
     let c02 = bb * e - cc * d;
     let det = a * c00 + bb * c01 + cc * c02;
-    if !(a > 0.0 && a * d - bb * bb > 0.0 && det > 0.0 && det.is_finite()) {
-        return None;
-    }
-    let inv_det = 1.0 / det;
+    ok = ok
+        .and(a.gt(zero))
+        .and((a * d - bb * bb).gt(zero))
+        .and(det.gt(zero))
+        .and(det.finite());
+    let inv_det = one / det;
     let c11 = a * f - cc * cc;
     let c12 = bb * cc - a * e;
     let c22 = a * d - bb * bb;
@@ -100,16 +110,17 @@ pub fn solve_parts(p: &MassParts, b: &GenVec) -> Option<GenVec> {
     let r0 = b[6] - b6f.dot(&yf) - b6n.dot(&yn);
     let r1 = b[7] - b7f.dot(&yf) - b7n.dot(&yn);
     let sdet = s00 * s11 - s01 * s01;
-    if !(s00 > 0.0 && sdet > 0.0 && sdet.is_finite()) {
-        return None;
-    }
-    let inv_sdet = 1.0 / sdet;
+    ok = ok.and(s00.gt(zero)).and(sdet.gt(zero)).and(sdet.finite());
+    let inv_sdet = one / sdet;
     let x6 = (s11 * r0 - s01 * r1) * inv_sdet;
     let x7 = (s00 * r1 - s01 * r0) * inv_sdet;
     // x_b = A⁻¹ (b_b − B x_j) = A⁻¹ b_b − (A⁻¹B) x_j.
     let xf = yf - u6f * x6 - u7f * x7;
     let xn = yn - u6n * x6 - u7n * x7;
-    Some(GenVec::from([xf.x, xf.y, xf.z, xn.x, xn.y, xn.z, x6, x7]))
+    (
+        GenVecOf::from([xf.x, xf.y, xf.z, xn.x, xn.y, xn.z, x6, x7]),
+        ok,
+    )
 }
 
 /// Solves `M x = b` for symmetric positive-definite `M` (only its lower triangle is read).

@@ -14,22 +14,37 @@
 //! - [`forward`]: forward dynamics `ν̇ = M⁻¹(τ − h)` by Cholesky, the state derivative and RK4.
 //!
 //! All functions work on fixed-size nalgebra types on the stack; they allocate nothing.
+//!
+//! The hot path (arm transforms, [`crba_parts_of`], [`rnea::bias_of`],
+//! [`linalg::solve_parts_of`], [`forward::state_derivative_of`], [`forward::rk4_step_of`]) is
+//! generic over the lane type [`Real`]: `f64` for one env (the functions without `_of` are
+//! that instantiation) and [`crate::lanes::Lanes`] for a group of envs ([`group`]), the same
+//! operations in the same order, so that a lane of a group is bit for bit the single env. The
+//! plant's parameters reach it through [`Plant`]: [`ModelAt`] for one env, or
+//! [`group::PlantLanes`] gathered from a group's models.
 
 pub mod crba;
 pub mod energy;
 pub mod forward;
+pub mod group;
 pub mod linalg;
 pub mod rnea;
 
 use nalgebra::{Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
 use crate::kinematics::{Pose, euler_zyx};
+use crate::lanes::{Mask, Real};
 use crate::model::Model;
-use crate::spatial::{Force, Transform};
+use crate::spatial::{AxialInertia, Force, Inertia, Transform};
 
-pub use crba::{MassParts, bias_forces_paper, crba, crba_parts, crba_with, mass_matrix_paper};
+pub use crba::{
+    MassParts, bias_forces_paper, crba, crba_parts, crba_parts_of, crba_with, mass_matrix_paper,
+};
 pub use energy::{kinetic_energy_bodies, mechanical_energy, momentum_world};
-pub use forward::{Derivative, forward_dynamics, rk4_step, rollout, state_derivative};
+pub use forward::{
+    Derivative, forward_dynamics, rk4_step, rk4_step_of, rollout, state_derivative,
+    state_derivative_of,
+};
 pub use rnea::{rnea, rnea_with};
 
 /// Number of generalised velocities.
@@ -41,6 +56,139 @@ pub const NX: usize = 17;
 pub type GenVec = SVector<f64, NV>;
 /// Joint-space inertia matrix.
 pub type MassMatrix = SMatrix<f64, NV, NV>;
+/// [`GenVec`] over a lane type.
+pub type GenVecOf<T> = SVector<T, NV>;
+/// A packed [`State`] over a lane type.
+pub type StateVec<T> = SVector<T, NX>;
+
+/// The plant's parameters as the dynamics read them, for one env ([`ModelAt`]) or a group
+/// ([`group::PlantLanes`]).
+pub trait Plant<T: Real> {
+    /// Gravity g (m/s²).
+    fn gravity(&self) -> T;
+    /// Vehicle (body + servo) inertia in {B}.
+    fn inertia_base(&self) -> &Inertia<T>;
+    /// Link 1 inertia in {J1}.
+    fn inertia_link1(&self) -> &Inertia<T>;
+    /// Link 1 inertia in {J1}, axial form.
+    fn link1_axial(&self) -> &AxialInertia<T>;
+    /// Link 2 inertia in {J2} with the payload, axial form.
+    fn link2_axial(&self) -> AxialInertia<T>;
+    /// Joint `j`'s fixed rotation and origin (`j = 0`: {J1} in {B}; `1`: {J2} in {J1}).
+    fn joint_frame(&self, j: usize) -> (&Matrix3<T>, &Vector3<T>);
+    /// Rotor arm length d and yaw moment coefficient γ.
+    fn rotor_coeffs(&self) -> (T, T);
+    /// The joints' end stops.
+    fn stops(&self) -> JointStops<T>;
+}
+
+/// Joint end stops: a spring-damper outside each joint's range.
+#[derive(Debug, Clone, Copy)]
+pub struct JointStops<T> {
+    /// Stiffness (N·m/rad).
+    pub stiffness: T,
+    /// Damping (N·m·s/rad), acting only while moving further out.
+    pub damping: T,
+    /// `[min, max]` of θ1 and θ2.
+    pub ranges: [[T; 2]; 2],
+}
+
+/// One env's plant: a [`Model`] with the payload it holds.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelAt<'a> {
+    /// The plant.
+    pub model: &'a Model,
+    /// Payload mass at the end-effector (kg).
+    pub payload_kg: f64,
+}
+
+impl Plant<f64> for ModelAt<'_> {
+    #[inline(always)]
+    fn gravity(&self) -> f64 {
+        self.model.config.gravity
+    }
+    #[inline(always)]
+    fn inertia_base(&self) -> &Inertia {
+        &self.model.inertia_base
+    }
+    #[inline(always)]
+    fn inertia_link1(&self) -> &Inertia {
+        &self.model.inertia_link1
+    }
+    #[inline(always)]
+    fn link1_axial(&self) -> &AxialInertia {
+        self.model.link1_axial()
+    }
+    #[inline(always)]
+    fn link2_axial(&self) -> AxialInertia {
+        self.model.link2_with_payload_axial(self.payload_kg)
+    }
+    #[inline(always)]
+    fn joint_frame(&self, j: usize) -> (&Matrix3<f64>, &Vector3<f64>) {
+        let m = self.model;
+        if j == 0 {
+            (&m.r_b_j1, &m.p_b_j1)
+        } else {
+            (&m.r_j1_j2, &m.p_j1_j2)
+        }
+    }
+    #[inline(always)]
+    fn rotor_coeffs(&self) -> (f64, f64) {
+        let r = &self.model.config.rotors;
+        (r.arm_length, r.yaw_moment_coeff)
+    }
+    #[inline(always)]
+    fn stops(&self) -> JointStops<f64> {
+        let j = &self.model.config.joints;
+        JointStops {
+            stiffness: j.stop_stiffness,
+            damping: j.stop_damping,
+            ranges: [j.theta1_range, j.theta2_range],
+        }
+    }
+}
+
+/// Actuator inputs over a lane type (the generic path's [`Inputs`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Actuation<T> {
+    /// Rotor thrusts.
+    pub rotor: [T; 4],
+    /// Joint motor torques.
+    pub joint: [T; 2],
+}
+
+impl From<Inputs> for Actuation<f64> {
+    #[inline(always)]
+    fn from(u: Inputs) -> Self {
+        Actuation {
+            rotor: u.rotor,
+            joint: u.joint,
+        }
+    }
+}
+
+/// An external wrench over a lane type, with the lanes where it is applied at all (a lane
+/// without one skips the addition, as [`generalized_force`] does).
+#[derive(Debug, Clone, Copy)]
+pub struct ExtWrench<T: Real> {
+    /// Force in {I}.
+    pub force_world: Vector3<T>,
+    /// Moment about the body origin in {I}.
+    pub torque_world: Vector3<T>,
+    /// Lanes with a non-zero wrench.
+    pub on: T::Mask,
+}
+
+impl From<&Wrench> for ExtWrench<f64> {
+    #[inline(always)]
+    fn from(w: &Wrench) -> Self {
+        ExtWrench {
+            force_world: w.force_world,
+            torque_world: w.torque_world,
+            on: *w != Wrench::default(),
+        }
+    }
+}
 
 /// Full simulator state, packed as
 /// `[X, Y, Z, qw, qx, qy, qz, θ1, θ2, vX, vY, vZ, ωx, ωy, ωz, θ̇1, θ̇2]`
@@ -226,12 +374,23 @@ pub struct Wrench {
 /// Body-frame wrench `[n_b; f_b]` of the rotors (SPEC §2 plus layout and yaw reaction).
 #[inline]
 pub fn rotor_wrench(model: &Model, thrust: &[f64; 4]) -> Force {
-    let d = model.config.rotors.arm_length;
-    let g = model.config.rotors.yaw_moment_coeff;
+    rotor_wrench_of(
+        &ModelAt {
+            model,
+            payload_kg: 0.0,
+        },
+        thrust,
+    )
+}
+
+/// [`rotor_wrench`] over a lane type.
+#[inline(always)]
+pub fn rotor_wrench_of<T: Real>(plant: &impl Plant<T>, thrust: &[T; 4]) -> Force<T> {
+    let (d, g) = plant.rotor_coeffs();
     let [f1, f2, f3, f4] = *thrust;
     Force {
         ang: Vector3::new(d * (f2 - f4), d * (f3 - f1), g * (-f1 + f2 - f3 + f4)),
-        lin: Vector3::new(0.0, 0.0, f1 + f2 + f3 + f4),
+        lin: Vector3::new(T::zero(), T::zero(), f1 + f2 + f3 + f4),
     }
 }
 
@@ -246,56 +405,91 @@ pub fn generalized_force(
     inputs: &Inputs,
     ext: &Wrench,
 ) -> GenVec {
-    let mut w = rotor_wrench(model, &inputs.rotor);
-    if *ext != Wrench::default() {
-        w.lin += rot_world_body.tr_mul(&ext.force_world);
-        w.ang += rot_world_body.tr_mul(&ext.torque_world);
+    generalized_force_of(
+        &ModelAt {
+            model,
+            payload_kg: 0.0,
+        },
+        rot_world_body,
+        theta,
+        theta_dot,
+        &Actuation::from(*inputs),
+        &ExtWrench::from(ext),
+    )
+}
+
+/// [`generalized_force`] over a lane type.
+#[inline(always)]
+pub fn generalized_force_of<T: Real>(
+    plant: &impl Plant<T>,
+    rot_world_body: &Matrix3<T>,
+    theta: [T; 2],
+    theta_dot: [T; 2],
+    inputs: &Actuation<T>,
+    ext: &ExtWrench<T>,
+) -> GenVecOf<T> {
+    let mut w = rotor_wrench_of(plant, &inputs.rotor);
+    if ext.on.any() {
+        let lin = w.lin + rot_world_body.tr_mul(&ext.force_world);
+        let ang = w.ang + rot_world_body.tr_mul(&ext.torque_world);
+        w.lin = lin.zip_map(&w.lin, |a, b| T::select(ext.on, a, b));
+        w.ang = ang.zip_map(&w.ang, |a, b| T::select(ext.on, a, b));
     }
     let (f, n) = (w.lin, w.ang);
-    let j = &model.config.joints;
-    let stop = |q: f64, qd: f64, r: [f64; 2]| -> f64 {
-        if q < r[0] {
-            j.stop_stiffness * (r[0] - q) - j.stop_damping * qd.min(0.0)
-        } else if q > r[1] {
-            -j.stop_stiffness * (q - r[1]) - j.stop_damping * qd.max(0.0)
-        } else {
-            0.0
-        }
+    let j = plant.stops();
+    let (k, c, zero) = (j.stiffness, j.damping, T::zero());
+    let stop = |q: T, qd: T, r: [T; 2]| -> T {
+        let below = k * (r[0] - q) - c * qd.min(zero);
+        let above = -k * (q - r[1]) - c * qd.max(zero);
+        T::select(q.lt(r[0]), below, T::select(q.gt(r[1]), above, zero))
     };
-    let t1 = inputs.joint[0] + stop(theta[0], theta_dot[0], j.theta1_range);
-    let t2 = inputs.joint[1] + stop(theta[1], theta_dot[1], j.theta2_range);
-    GenVec::from([f.x, f.y, f.z, n.x, n.y, n.z, t1, t2])
+    let t1 = inputs.joint[0] + stop(theta[0], theta_dot[0], j.ranges[0]);
+    let t2 = inputs.joint[1] + stop(theta[1], theta_dot[1], j.ranges[1]);
+    GenVecOf::from([f.x, f.y, f.z, n.x, n.y, n.z, t1, t2])
 }
 
 /// Transforms {B}→{J1} and {J1}→{J2} at given joint angles; computed once per dynamics
 /// evaluation and shared by the algorithms.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ArmTransforms {
+pub struct ArmTransforms<T: Real = f64> {
     /// {B} → {J1}.
-    pub x1: Transform,
+    pub x1: Transform<T>,
     /// {J1} → {J2}.
-    pub x2: Transform,
+    pub x2: Transform<T>,
 }
 
 /// Transforms {B}→{J1} and {J1}→{J2} at joint angles θ.
 #[inline]
 pub fn arm_transforms(model: &Model, theta: [f64; 2]) -> ArmTransforms {
+    arm_transforms_of(
+        &ModelAt {
+            model,
+            payload_kg: 0.0,
+        },
+        theta,
+    )
+}
+
+/// [`arm_transforms`] over a lane type.
+#[inline(always)]
+pub fn arm_transforms_of<T: Real>(plant: &impl Plant<T>, theta: [T; 2]) -> ArmTransforms<T> {
+    let ((r1, p1), (r2, p2)) = (plant.joint_frame(0), plant.joint_frame(1));
     ArmTransforms {
-        x1: joint_transform(&model.r_b_j1, &model.p_b_j1, theta[0]),
-        x2: joint_transform(&model.r_j1_j2, &model.p_j1_j2, theta[1]),
+        x1: joint_transform(r1, p1, theta[0]),
+        x2: joint_transform(r2, p2, theta[1]),
     }
 }
 
 /// Transform to a child frame whose axes are `fixed · R_z(angle)` at origin `pos`:
 /// `E = R_z(angle)ᵀ · fixedᵀ`, written out (the rotation only mixes two rows).
-#[inline]
-fn joint_transform(fixed: &Matrix3<f64>, pos: &Vector3<f64>, angle: f64) -> Transform {
+#[inline(always)]
+fn joint_transform<T: Real>(fixed: &Matrix3<T>, pos: &Vector3<T>, angle: T) -> Transform<T> {
     let (s, c) = angle.sin_cos();
     // Rows of fixedᵀ are the columns of `fixed`.
     let g = |k: usize| Vector3::new(fixed[(0, k)], fixed[(1, k)], fixed[(2, k)]);
     let (g0, g1, g2) = (g(0), g(1), g(2));
-    let r0 = c * g0 + s * g1;
-    let r1 = c * g1 - s * g0;
+    let r0 = g0 * c + g1 * s;
+    let r1 = g1 * c - g0 * s;
     Transform {
         rot: Matrix3::new(r0.x, r0.y, r0.z, r1.x, r1.y, r1.z, g2.x, g2.y, g2.z),
         pos: *pos,

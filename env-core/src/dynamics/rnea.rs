@@ -7,7 +7,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{ArmTransforms, GenVec, arm_transforms};
+use super::{ArmTransforms, GenVec, GenVecOf, ModelAt, Plant, arm_transforms};
+use crate::lanes::Real;
 use crate::model::Model;
 use crate::spatial::{Force, Motion};
 
@@ -24,9 +25,9 @@ pub fn body_velocities(model: &Model, theta: [f64; 2], nu: &GenVec) -> [Motion; 
     [v0, v1, v2]
 }
 
-#[inline]
-fn joint_motion(rate: f64) -> Motion {
-    Motion::new(Vector3::new(0.0, 0.0, rate), Vector3::zeros())
+#[inline(always)]
+fn joint_motion<T: Real>(rate: T) -> Motion<T> {
+    Motion::new(Vector3::new(T::zero(), T::zero(), rate), Vector3::zeros())
 }
 
 /// Inverse dynamics `τ = M ν̇ + h` (generalised forces in the ν order).
@@ -132,14 +133,32 @@ pub fn bias_with(
     nu: &GenVec,
     gravity: bool,
 ) -> GenVec {
+    bias_of(
+        &ModelAt { model, payload_kg },
+        arm,
+        rot_world_body,
+        nu,
+        gravity,
+    )
+}
+
+/// [`bias_with`] over a lane type.
+#[inline(always)]
+pub fn bias_of<T: Real>(
+    plant: &impl Plant<T>,
+    arm: &ArmTransforms<T>,
+    rot_world_body: &Matrix3<T>,
+    nu: &GenVecOf<T>,
+    gravity: bool,
+) -> GenVecOf<T> {
     let ArmTransforms { x1, x2 } = arm;
-    let g = if gravity { model.config.gravity } else { 0.0 };
+    let g = if gravity { plant.gravity() } else { T::zero() };
     // Rᵀ·(0, 0, g) is g times the third row of R.
-    let a_g_body = g * Vector3::new(
+    let a_g_body = Vector3::new(
         rot_world_body[(2, 0)],
         rot_world_body[(2, 1)],
         rot_world_body[(2, 2)],
-    );
+    ) * g;
 
     let v0 = Motion::new(
         Vector3::new(nu[3], nu[4], nu[5]),
@@ -153,18 +172,18 @@ pub fn bias_with(
     let v2 = x2.apply_motion(&v1) + s2;
     let a2 = x2.apply_motion(&a1) + v2.cross_motion(&s2);
 
-    let i0 = &model.inertia_base;
-    let i1 = model.link1_axial();
-    let i2 = model.link2_with_payload_axial(payload_kg);
+    let i0 = plant.inertia_base();
+    let i1 = plant.link1_axial();
+    let i2 = plant.link2_axial();
     let f2 = i2.mul_motion(&a2) + v2.cross_force(&i2.mul_motion(&v2));
     let f1 = i1.mul_motion(&a1) + v1.cross_force(&i1.mul_motion(&v1)) + x2.inv_apply_force(&f2);
     // I0·(0, a_g) = (h × a_g, m a_g).
     let i0_a0 = Force {
         ang: i0.h.cross(&a_g_body),
-        lin: i0.mass * a_g_body,
+        lin: a_g_body * i0.mass,
     };
     let f0 = i0_a0 + v0.cross_force(&i0.mul_motion(&v0)) + x1.inv_apply_force(&f1);
-    GenVec::from([
+    GenVecOf::from([
         f0.lin.x, f0.lin.y, f0.lin.z, f0.ang.x, f0.ang.y, f0.ang.z, f1.ang.z, f2.ang.z,
     ])
 }

@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._native import Model as _NativeModel
+from .errors import InvalidInputError
 
 
 def _f64(x: npt.ArrayLike) -> np.ndarray:
@@ -78,3 +79,13 @@ class Model:
         if u.ndim != 2:
             u = u.reshape(-1, 6) if u.size % 6 == 0 and u.size else u.reshape(1, -1)
         return self._m.rollout(_f64(state0), u, float(dt), float(payload_kg))
+
+    def rollout_batch(
+        self, states0: npt.ArrayLike, inputs: npt.ArrayLike, dt: float = 0.001, payload_kg: float = 0.0
+    ) -> np.ndarray:
+        """B RK4 rollouts at once (several per instruction): states (B, T+1, 17) from
+        ``states0`` (B, 17) under ``inputs`` (B, T, 6); each bit for bit its own ``rollout``."""
+        x0, u = _f64(states0), _f64(inputs)
+        if x0.ndim != 2 or u.ndim != 3:
+            raise InvalidInputError(f"expected states0 (B, 17) and inputs (B, T, 6), got {x0.shape} and {u.shape}")
+        return self._m.rollout_batch(x0, u, float(dt), float(payload_kg))
