@@ -16,8 +16,10 @@
 The actions are fixed per step and env, near hover (the same for both simulators in
 ``motor`` mode). Every figure is the median of 5 timed blocks of about ``--block`` seconds.
 ``--json FILE`` writes the results; ``--readme`` rewrites the README's Performance block
-(between ``<!-- performance:begin -->`` and ``<!-- performance:end -->``) from this run.
-Usage: ``python bench/bench_scaling.py [--quick] [--json FILE] [--readme]``.
+(between ``<!-- performance:begin -->`` and ``<!-- performance:end -->``) from this run;
+``--before FILE`` shows an earlier run's ratios beside (the committed runs are in
+``bench/results/``); ``--render FILE`` renders a saved run instead of measuring.
+Usage: ``python bench/bench_scaling.py [--quick] [--json FILE] [--before FILE] [--render FILE] [--readme]``.
 """
 
 from __future__ import annotations
@@ -186,31 +188,67 @@ def commit() -> str:
         return "unknown"
 
 
-def markdown(r: dict) -> str:
+def markdown(r: dict, before: dict | None = None) -> str:
+    """The README block; with ``before`` (an earlier run's JSON) each ratio row shows that
+    run's ratio beside this one's."""
+    ratios: list[tuple[str, float, float, float | None]] = []
+
+    def ratio_of(run: dict | None, key: str, t: int = 1, n: int = 0) -> float | None:
+        try:
+            if run is None:
+                return None
+            if key in ("physics", "physics_batch"):
+                return run[key]["quadmanip"] / run[key]["mujoco"]
+            return run["env"]["motor"][str(t)][str(n)] / run["mujoco_env"][str(t)][str(n)]
+        except KeyError:
+            return None
+
+    ratios.append(
+        (
+            "physics steps/s, RK4, 1 thread (`Model.rollout` vs `mujoco.rollout`)",
+            r["physics"]["quadmanip"],
+            r["physics"]["mujoco"],
+            ratio_of(before, "physics"),
+        )
+    )
+    if "physics_batch" in r:
+        pb = r["physics_batch"]
+        ratios.append(
+            (
+                f"physics steps/s, RK4, 1 thread, {pb['trajectories']} trajectories at once "
+                "(`Model.rollout_batch` vs `mujoco.rollout`)",
+                pb["quadmanip"],
+                pb["mujoco"],
+                ratio_of(before, "physics_batch"),
+            )
+        )
+    for t in (1, 2):
+        for n in r["sizes"]:
+            ratios.append(
+                (
+                    f"`motor` env steps/s, N = {n}, {t} thread{'s' if t > 1 else ''}",
+                    r["env"]["motor"][str(t)][str(n)],
+                    r["mujoco_env"][str(t)][str(n)],
+                    ratio_of(before, "env", t, n),
+                )
+            )
+    head = "| what | quadmanip | MuJoCo | ratio |"
+    rule = "|---|---|---|---|"
+    if before is not None:
+        head += f" ratio at {before['commit']} ({before['date']}) |"
+        rule += "---|"
     lines = [
         f"Measured by `python bench/bench_scaling.py --readme` at {r['commit']} on {r['machine']} "
         f"({r['date']}; medians of 5 blocks; the machine is shared and noisy, so read ratios, not digits).",
         "",
-        "| what | quadmanip | MuJoCo | ratio |",
-        "|---|---|---|---|",
-        f"| physics steps/s, RK4, 1 thread (`Model.rollout` vs `mujoco.rollout`) | {r['physics']['quadmanip']:,.0f} "
-        f"| {r['physics']['mujoco']:,.0f} | **{r['physics']['quadmanip'] / r['physics']['mujoco']:.1f}×** |",
+        head,
+        rule,
     ]
-    if "physics_batch" in r:
-        pb = r["physics_batch"]
-        lines.append(
-            f"| physics steps/s, RK4, 1 thread, {pb['trajectories']} trajectories at once "
-            f"(`Model.rollout_batch` vs `mujoco.rollout`) | {pb['quadmanip']:,.0f} | {pb['mujoco']:,.0f} "
-            f"| **{pb['quadmanip'] / pb['mujoco']:.1f}×** |"
-        )
-    for t in (1, 2):
-        for n in r["sizes"]:
-            ours = r["env"]["motor"][str(t)][str(n)]
-            theirs = r["mujoco_env"][str(t)][str(n)]
-            lines.append(
-                f"| `motor` env steps/s, N = {n}, {t} thread{'s' if t > 1 else ''} | {ours:,.0f} | {theirs:,.0f} "
-                f"| **{ours / theirs:.1f}×** |"
-            )
+    for what, ours, theirs, old in ratios:
+        row = f"| {what} | {ours:,.0f} | {theirs:,.0f} | **{ours / theirs:.1f}×** |"
+        if before is not None:
+            row += f" {old:.1f}× |" if old is not None else " — |"
+        lines.append(row)
     lines += ["", "| mode | threads | " + " | ".join(f"N = {n}" for n in r["sizes"]) + " |"]
     lines.append("|---|---|" + "---|" * len(r["sizes"]))
     for mode in r["env"]:
@@ -240,7 +278,16 @@ def main() -> None:
     ap.add_argument("--block", type=float, default=0.4, help="seconds per timed block")
     ap.add_argument("--json", type=Path, help="write the results to this file")
     ap.add_argument("--readme", action="store_true", help="rewrite the README's Performance block")
+    ap.add_argument("--before", type=Path, help="an earlier run's JSON, whose ratios the block shows beside")
+    ap.add_argument("--render", type=Path, help="render this run's JSON instead of measuring")
     args = ap.parse_args()
+    before = json.loads(args.before.read_text()) if args.before else None
+    if args.render:
+        block_md = markdown(json.loads(args.render.read_text()), before)
+        print(block_md)
+        if args.readme:
+            write_readme(block_md)
+        return
     sizes = [1, 64] if args.quick else [1, 64, 256, 1024, 4096]
     block = 0.05 if args.quick else args.block
 
@@ -299,7 +346,7 @@ def main() -> None:
         "env": env,
         "mujoco_env": mjenv,
     }
-    block_md = markdown(result)
+    block_md = markdown(result, before)
     print()
     print(block_md)
     if args.json:

@@ -33,6 +33,16 @@ def test_quick_run_writes_every_rate(tmp_path: Path) -> None:
     assert all(r["mujoco_env"][t][str(n)] > 0 for t in ("1", "2") for n in r["sizes"])
     block = bench_scaling.markdown(r)
     assert "| physics steps/s" in block and "trajectories at once" in block and f"N = {r['sizes'][-1]}" in block
+    # Beside an earlier run (here one without the batch row): its ratios in a column, a dash
+    # where it has none.
+    old = json.loads(json.dumps(r))
+    del old["physics_batch"]
+    old["commit"] = "abc1234"
+    beside = bench_scaling.markdown(r, old).splitlines()
+    assert any(line.endswith(" ratio at abc1234 (" + r["date"] + ") |") for line in beside)
+    physics = next(line for line in beside if line.startswith("| physics steps/s, RK4, 1 thread (`"))
+    assert physics.endswith(f" {r['physics']['quadmanip'] / r['physics']['mujoco']:.1f}× |")
+    assert next(line for line in beside if "trajectories at once" in line).endswith(" — |")
 
 
 def test_the_readme_block_is_replaced_in_place(tmp_path: Path) -> None:
