@@ -20,6 +20,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::dynamics::group::GROUP;
 use crate::env::{Env, EnvConfig, EnvData, EnvShared, EnvSpec, EpisodeStats, StepInfo};
 use crate::error::{Error, Result};
 
@@ -532,41 +533,56 @@ impl Batch {
         let fin = &mut self.buf.final_obs;
         let reference = &mut self.buf.reference;
         let ml = min_len(&self.pool, n);
+        // Envs step in groups of `GROUP`, their physics side by side in SIMD lanes
+        // (`Env::step_group`, bit for bit each env alone, so results do not depend on the
+        // grouping or the thread count).
         in_pool(&self.pool, n, || {
-            envs.par_iter_mut()
-                .zip(slots.par_iter_mut())
-                .zip(obs.par_chunks_mut(od))
-                .zip(fin.par_chunks_mut(od))
-                .zip(actions.par_chunks(ad))
-                .zip(reference.par_chunks_mut(ad))
+            envs.par_chunks_mut(GROUP)
+                .zip(slots.par_chunks_mut(GROUP))
+                .zip(obs.par_chunks_mut(od * GROUP))
+                .zip(fin.par_chunks_mut(od * GROUP))
+                .zip(actions.par_chunks(ad * GROUP))
+                .zip(reference.par_chunks_mut(ad * GROUP))
                 .with_min_len(ml)
-                .for_each(|(((((env, slot), o), f), a), r)| {
-                    slot.has_final = false;
-                    slot.reset_now = false;
-                    if mode == AutoReset::NextStep && slot.needs_reset {
-                        // Reset without a seed cannot fail: the configuration was validated.
-                        let _ = env.reset(None);
-                        env.observe(o);
-                        slot.info = StepInfo::default();
-                        slot.needs_reset = false;
-                        slot.reset_now = true;
-                    } else {
-                        slot.info = env.step(a, o);
-                        if slot.info.done() {
-                            match mode {
-                                AutoReset::SameStep => {
-                                    f.copy_from_slice(o);
-                                    slot.has_final = true;
-                                    let _ = env.reset(None);
-                                    env.observe(o);
-                                }
-                                AutoReset::NextStep | AutoReset::Disabled => {
-                                    slot.needs_reset = true
+                .for_each(|(((((envs, slots), obs), fin), actions), reference)| {
+                    let mut active = [false; GROUP];
+                    for (i, (env, slot)) in envs.iter_mut().zip(slots.iter_mut()).enumerate() {
+                        slot.has_final = false;
+                        slot.reset_now = false;
+                        if mode == AutoReset::NextStep && slot.needs_reset {
+                            // Reset without a seed cannot fail: the configuration was validated.
+                            let _ = env.reset(None);
+                            env.observe(&mut obs[i * od..][..od]);
+                            slot.info = StepInfo::default();
+                            slot.needs_reset = false;
+                            slot.reset_now = true;
+                        } else {
+                            active[i] = true;
+                        }
+                    }
+                    let k = envs.len();
+                    let mut infos: [StepInfo; GROUP] = std::array::from_fn(|_| StepInfo::default());
+                    Env::step_group(envs, &active[..k], actions, obs, &mut infos[..k]);
+                    for (i, (env, slot)) in envs.iter_mut().zip(slots.iter_mut()).enumerate() {
+                        let o = &mut obs[i * od..][..od];
+                        if active[i] {
+                            slot.info = std::mem::take(&mut infos[i]);
+                            if slot.info.done() {
+                                match mode {
+                                    AutoReset::SameStep => {
+                                        fin[i * od..][..od].copy_from_slice(o);
+                                        slot.has_final = true;
+                                        let _ = env.reset(None);
+                                        env.observe(o);
+                                    }
+                                    AutoReset::NextStep | AutoReset::Disabled => {
+                                        slot.needs_reset = true
+                                    }
                                 }
                             }
                         }
+                        env.reference_action(&mut reference[i * ad..][..ad]);
                     }
-                    env.reference_action(r);
                 })
         });
         for (i, s) in self.slots.iter().enumerate() {

@@ -13,7 +13,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::{Inputs, State, Wrench, rk4_step};
+use crate::dynamics::{Actuation, ExtWrench, Inputs, ModelAt, State, Wrench, rk4_step_of};
 use crate::error::{Error, Result};
 use crate::kinematics::{Pose, fk_body};
 use crate::model::Model;
@@ -87,6 +87,13 @@ impl SimConfig {
         }
         Ok(())
     }
+}
+
+/// One step's inputs at `0`, `dt/2` and `dt` into it ([`Sim::prepare_step`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreparedStep {
+    /// The (saturated) inputs at the step's start, middle and end.
+    pub inputs: [Inputs; 3],
 }
 
 /// One simulated QMS.
@@ -199,6 +206,15 @@ impl Sim {
     /// [`Sim::step`] with a command already within the actuator limits (saturated once by
     /// the caller, who also reads [`Sim::applied_saturated`]).
     pub fn step_saturated(&mut self, sat: &Inputs, ext: &Wrench) -> Result<()> {
+        let p = self.prepare_step(sat)?;
+        let next = self.integrate(&p, ext);
+        self.finish_step(next, &p)
+    }
+
+    /// The first part of [`Sim::step_saturated`]: the inputs the plant sees at `0`, `dt/2`
+    /// and `dt` into the step (with the motor lag, its exact exponential from the present
+    /// thrusts). A non-finite command is an error.
+    pub fn prepare_step(&self, sat: &Inputs) -> Result<PreparedStep> {
         if sat
             .rotor
             .iter()
@@ -224,20 +240,38 @@ impl Sim {
                 sat
             }
         };
-        let next = rk4_step(
-            &self.model,
-            self.payload_kg,
-            &self.state,
-            inputs_at,
-            ext,
-            dt,
+        Ok(PreparedStep {
+            inputs: [0.0, 0.5 * dt, dt].map(inputs_at),
+        })
+    }
+
+    /// The RK4 step of a prepared step (`None` where it diverges); a group of sims can take
+    /// it together instead ([`crate::dynamics::group`]) and hand each its lane.
+    pub fn integrate(&self, p: &PreparedStep, ext: &Wrench) -> Option<State> {
+        let (next, ok) = rk4_step_of(
+            &ModelAt {
+                model: &self.model,
+                payload_kg: self.payload_kg,
+            },
+            &self.state.0,
+            &p.inputs.map(Actuation::from),
+            &ExtWrench::from(ext),
+            self.config.dt,
             self.config.gravity,
-        )
-        .ok_or_else(|| Error::Diverged(format!("non-finite state at t = {:.3} s", self.time)))?;
+        );
+        ok.then_some(State(next))
+    }
+
+    /// The last part of [`Sim::step_saturated`]: takes the integrated state `next` after the
+    /// divergence checks, or names why not.
+    pub fn finish_step(&mut self, next: Option<State>, p: &PreparedStep) -> Result<()> {
+        let next = next.ok_or_else(|| {
+            Error::Diverged(format!("non-finite state at t = {:.3} s", self.time))
+        })?;
         self.check_limits(&next)?;
-        self.thrust = inputs_at(dt).rotor;
+        self.thrust = p.inputs[2].rotor;
         self.state = next;
-        self.time += dt;
+        self.time += self.config.dt;
         Ok(())
     }
 

@@ -400,3 +400,61 @@ fn fmrlc_tracks_set_points_only_and_observes_the_zeta_goal() {
     // FMRLC tracking the reference set points reaches both goals.
     assert_eq!(succeeded, [true, true]);
 }
+
+/// The batch steps its envs in groups of four with the physics in SIMD lanes; a batch of
+/// one env steps alone. Seven envs (a group and a partial one) with randomised plants
+/// (different models per lane), motor lag, wind and latency, through auto-resets and
+/// PickPlace's payload events: every observation and reward bit equals the singles'.
+#[test]
+fn grouped_physics_is_each_env_alone_bit_for_bit() {
+    let ov = serde_json::json!({"randomization": {
+        "mass_scale": [0.8, 1.2], "inertia_scale": [0.8, 1.2], "motor_lag_probability": 0.5,
+        "motor_time_constant": [0.01, 0.02], "wind_force": [0.0, 0.5], "gust_std": 0.1,
+        "wind_speed": [0.0, 2.0], "latency_steps": [0, 2]}, "episode_seconds": 3.0});
+    for (task, mode) in [
+        (TaskKind::PickPlace, ActionMode::Motor),
+        (TaskKind::Reach, ActionMode::Dob),
+        (TaskKind::Track, ActionMode::Setpoint),
+    ] {
+        let cfg = EnvConfig::with_overrides(task, mode, &ov).unwrap();
+        let mut grouped = Batch::new(cfg.clone(), 7, 5, AutoReset::SameStep, None).unwrap();
+        let mut singles = Batch::new(cfg, 7, 5, AutoReset::SameStep, None)
+            .unwrap()
+            .into_singles();
+        let masses: Vec<f64> = (0..7)
+            .map(|i| grouped.env(i).unwrap().sim().model().config.body.mass)
+            .collect();
+        assert!(masses.windows(2).all(|w| w[0] != w[1]), "{masses:?}");
+        let ad = grouped.reference_actions().len() / 7;
+        let mut rng = Rng::new(9, 1);
+        let mut dones = 0;
+        for k in 0..400 {
+            let a = if k % 4 == 0 {
+                random_actions(&mut rng, 7 * ad)
+            } else {
+                grouped.reference_actions().to_vec()
+            };
+            grouped.step(&a).unwrap();
+            for (i, s) in singles.iter_mut().enumerate() {
+                s.step(&a[i * ad..][..ad]).unwrap();
+                let od = s.observations().len();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&grouped.observations()[i * od..][..od]),
+                    bits(s.observations()),
+                    "{task:?} {mode:?} env {i} step {k}"
+                );
+                assert_eq!(
+                    grouped.rewards()[i].to_bits(),
+                    s.rewards()[0].to_bits(),
+                    "{task:?} {mode:?} env {i} step {k}"
+                );
+                dones += usize::from(grouped.info(i).unwrap().done());
+            }
+        }
+        assert!(
+            dones > 0,
+            "{task:?}: no episode ended, no auto-reset exercised"
+        );
+    }
+}

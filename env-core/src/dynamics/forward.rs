@@ -147,10 +147,11 @@ pub fn rk4_step(
     dt: f64,
     gravity: bool,
 ) -> Option<State> {
+    let u = [0.0, 0.5 * dt, dt].map(|s| Actuation::from(inputs_at(s)));
     let (next, ok) = rk4_step_of(
         &ModelAt { model, payload_kg },
         &x.0,
-        |s| Actuation::from(inputs_at(s)),
+        &u,
         &ExtWrench::from(ext),
         dt,
         gravity,
@@ -158,30 +159,28 @@ pub fn rk4_step(
     ok.then_some(State(next))
 }
 
-/// [`rk4_step`] over a lane type: the new state and the lanes where it is valid (the
-/// dynamics stayed positive definite and every component is finite; elsewhere the values are
-/// meaningless).
+/// [`rk4_step`] over a lane type, with the inputs at `0`, `dt/2` and `dt` into the step: the
+/// new state and the lanes where it is valid (the dynamics stayed positive definite and every
+/// component is finite; elsewhere the values are meaningless).
 #[inline(always)]
 pub fn rk4_step_of<T: Real>(
     plant: &impl Plant<T>,
     x: &StateVec<T>,
-    inputs_at: impl Fn(f64) -> Actuation<T>,
+    inputs: &[Actuation<T>; 3],
     ext: &ExtWrench<T>,
     dt: f64,
     gravity: bool,
 ) -> (StateVec<T>, T::Mask) {
     let h2 = 0.5 * dt;
     let (h2t, dtt, two) = (T::splat(h2), T::splat(dt), T::splat(2.0));
-    let u0 = inputs_at(0.0);
-    let um = inputs_at(h2);
-    let u1 = inputs_at(dt);
-    let (k1, _, ok1) = state_derivative_of(plant, x, &u0, ext, gravity);
+    let [u0, um, u1] = inputs;
+    let (k1, _, ok1) = state_derivative_of(plant, x, u0, ext, gravity);
     let x2 = x + k1 * h2t;
-    let (k2, _, ok2) = state_derivative_of(plant, &x2, &um, ext, gravity);
+    let (k2, _, ok2) = state_derivative_of(plant, &x2, um, ext, gravity);
     let x3 = x + k2 * h2t;
-    let (k3, _, ok3) = state_derivative_of(plant, &x3, &um, ext, gravity);
+    let (k3, _, ok3) = state_derivative_of(plant, &x3, um, ext, gravity);
     let x4 = x + k3 * dtt;
-    let (k4, _, ok4) = state_derivative_of(plant, &x4, &u1, ext, gravity);
+    let (k4, _, ok4) = state_derivative_of(plant, &x4, u1, ext, gravity);
     let mut next = x + (k1 + k2 * two + k3 * two + k4) * T::splat(dt / 6.0);
     // |q| as nalgebra's `norm` sums a 4-vector: (q0² + q2²) + (q1² + q3²).
     let sq = |v: T| v * v;

@@ -179,8 +179,8 @@ pub fn rk4_step_group<const N: usize>(
 ) -> [Option<State>; N] {
     let xl = to_lanes(x);
     let el = ext_wrench(ext);
-    let at = |s: f64| actuation(&inputs_at(s));
-    let (next, ok) = rk4_lanes(plant, &xl, &at, &el, dt, gravity);
+    let u = [0.0, 0.5 * dt, dt].map(|s| actuation(&inputs_at(s)));
+    let (next, ok) = rk4_lanes(plant, &xl, &u, &el, dt, gravity);
     std::array::from_fn(|l| ok.0[l].then(|| lane_state(&next, l)))
 }
 
@@ -193,7 +193,7 @@ pub fn rk4_step_group<const N: usize>(
 pub fn rk4_lanes<const N: usize>(
     plant: &PlantLanes<N>,
     x: &StateVec<Lanes<N>>,
-    inputs_at: &dyn Fn(f64) -> Actuation<Lanes<N>>,
+    inputs: &[Actuation<Lanes<N>>; 3],
     ext: &ExtWrench<Lanes<N>>,
     dt: f64,
     gravity: bool,
@@ -202,10 +202,10 @@ pub fn rk4_lanes<const N: usize>(
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { rk4_avx2(plant, x, inputs_at, ext, dt, gravity) };
+            return unsafe { rk4_avx2(plant, x, inputs, ext, dt, gravity) };
         }
     }
-    rk4_step_of(plant, x, inputs_at, ext, dt, gravity)
+    rk4_step_of(plant, x, inputs, ext, dt, gravity)
 }
 
 /// [`rk4_step_of`] compiled for AVX2 (the same source; the lanes become `ymm` registers).
@@ -214,12 +214,12 @@ pub fn rk4_lanes<const N: usize>(
 fn rk4_avx2<const N: usize>(
     plant: &PlantLanes<N>,
     x: &StateVec<Lanes<N>>,
-    inputs_at: &dyn Fn(f64) -> Actuation<Lanes<N>>,
+    inputs: &[Actuation<Lanes<N>>; 3],
     ext: &ExtWrench<Lanes<N>>,
     dt: f64,
     gravity: bool,
 ) -> (StateVec<Lanes<N>>, LaneMask<N>) {
-    rk4_step_of(plant, x, inputs_at, ext, dt, gravity)
+    rk4_step_of(plant, x, inputs, ext, dt, gravity)
 }
 
 /// [`super::rollout`] of `B` trajectories at once, stepped in groups of [`GROUP`]: `x0`
@@ -286,7 +286,7 @@ pub fn rollout_batch(
         }
         for k in 0..t {
             let u = actuation(&trajs.map(|j| input(j, k)));
-            let (next, ok) = rk4_lanes(&lanes, &x, &|_| u, &ext, dt, true);
+            let (next, ok) = rk4_lanes(&lanes, &x, &[u; 3], &ext, dt, true);
             for l in 0..real {
                 if !alive[l] {
                     continue;

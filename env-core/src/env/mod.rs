@@ -33,6 +33,14 @@
 //! and disturbance draws), `reward` (the terms), `termination`, `stats` (episode statistics),
 //! `reference` (the analytic reference policy); this file holds the env itself, its step and
 //! its saved state ([`Env`] = shared part + `EnvData`).
+//!
+//! # Step phases
+//! An agent step is `begin_step` (the action decoded, the set point moved), then per 1 kHz
+//! substep `substep_inputs` (controller, actuator delay and saturation, the task's events,
+//! wind), the RK4 step and `after_physics` (divergence checks, schedule, measurement), then
+//! `end_step` (task logic, terminations, reward, observation). [`Env::step`] runs them for one
+//! env; [`Env::step_group`] for up to four with the RK4 steps in one group of SIMD lanes
+//! ([`crate::dynamics::group`]), bit for bit the same.
 
 // Index loops mirror the per-component formulas of the action and observation layouts.
 #![allow(clippy::needless_range_loop)]
@@ -73,12 +81,15 @@ use serde::{Deserialize, Serialize};
 use nalgebra::Vector3;
 
 use crate::control::{Controller, ControllerKind, ZetaTrajectory, replanning_lag};
-use crate::dynamics::{Inputs, State, Wrench};
+use crate::dynamics::group::{self, GROUP, PlantLanes};
+use crate::dynamics::{Actuation, Inputs, ModelAt, State, Wrench};
 use crate::error::{Error, Result};
 use crate::kinematics::{Pose, fk, rotation_angle, rotation_vector, zeta_of};
+use crate::lanes::Lanes;
 use crate::model::Model;
 use crate::rng::Rng;
 use crate::scenario::Schedule;
+use crate::sim::PreparedStep;
 use crate::sim::{Sim, SimConfig};
 use crate::task::{StepCtx, TaskKind, TaskState};
 
@@ -556,6 +567,139 @@ impl Env {
     /// Advances one agent step with `action` (length `act_dim`, finite; clipped to [−1, 1])
     /// and writes the observation. Must not be called on a finished episode.
     pub fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepInfo {
+        let mut plan = self.begin_step(action);
+        let sh = plan.sh.clone();
+        for _ in 0..sh.substeps {
+            let (u, ext) = self.substep_inputs(&sh, &mut plan);
+            let stepped = match self.data.sim.prepare_step(&u) {
+                Ok(p) => {
+                    let next = self.data.sim.integrate(&p, &ext);
+                    self.after_physics(&mut plan, next, &p)
+                }
+                Err(_) => false,
+            };
+            if !stepped {
+                plan.diverged = true;
+                break;
+            }
+        }
+        self.end_step(plan, obs)
+    }
+
+    /// Steps the envs of `envs` whose `active` flag is set, as [`Env::step`] would one by
+    /// one — bit for bit — but with their 1 kHz physics in one group of SIMD lanes
+    /// ([`crate::dynamics::group`]): `actions` and `obs` hold a row per env of `envs`,
+    /// `infos` receives the active envs' step infos. At most [`GROUP`] envs.
+    pub fn step_group(
+        envs: &mut [Env],
+        active: &[bool],
+        actions: &[f32],
+        obs: &mut [f32],
+        infos: &mut [StepInfo],
+    ) {
+        assert!(envs.len() <= GROUP && active.len() == envs.len());
+        let Some(first) = active.iter().position(|a| *a) else {
+            return;
+        };
+        let (ad, od) = (
+            envs[first].shared.spec.act_dim,
+            envs[first].shared.spec.obs_dim,
+        );
+        // One configuration (a batch's envs share it) and one physics step for the group.
+        let same_physics = envs.iter().zip(active).all(|(e, a)| {
+            !*a || Arc::ptr_eq(&e.shared, &envs[first].shared)
+                && e.data.sim.config().dt == envs[first].data.sim.config().dt
+                && e.data.sim.config().gravity == envs[first].data.sim.config().gravity
+        });
+        if active.iter().filter(|a| **a).count() < 2 || !same_physics {
+            for (i, e) in envs.iter_mut().enumerate() {
+                if active[i] {
+                    infos[i] = e.step(&actions[i * ad..][..ad], &mut obs[i * od..][..od]);
+                }
+            }
+            return;
+        }
+        let mut plans: [Option<StepPlan>; GROUP] = std::array::from_fn(|_| None);
+        for (i, e) in envs.iter_mut().enumerate() {
+            if active[i] {
+                plans[i] = Some(e.begin_step(&actions[i * ad..][..ad]));
+            }
+        }
+        let (dt, gravity) = {
+            let c = envs[first].data.sim.config();
+            (c.dt, c.gravity)
+        };
+        let sh = envs[first].shared.clone();
+        let mut lanes: Option<([(usize, u64); GROUP], PlantLanes<GROUP>)> = None;
+        for _ in 0..sh.substeps {
+            let mut prepared: [Option<(PreparedStep, Wrench)>; GROUP] = [None; GROUP];
+            for (i, e) in envs.iter_mut().enumerate() {
+                let Some(plan) = plans[i].as_mut().filter(|p| !p.diverged) else {
+                    continue;
+                };
+                let (u, ext) = e.substep_inputs(&sh, plan);
+                match e.data.sim.prepare_step(&u) {
+                    Ok(p) => prepared[i] = Some((p, ext)),
+                    Err(_) => plan.diverged = true,
+                }
+            }
+            let Some(lead) = prepared.iter().position(Option::is_some) else {
+                break;
+            };
+            // Spare lanes (envs not stepping) repeat the lead env; their results are dropped.
+            let src: [usize; GROUP] = std::array::from_fn(|l| {
+                if prepared.get(l).is_some_and(Option::is_some) {
+                    l
+                } else {
+                    lead
+                }
+            });
+            let key = src.map(|i| {
+                let sim = &envs[i].data.sim;
+                (Arc::as_ptr(sim.model()) as usize, sim.payload().to_bits())
+            });
+            if lanes.as_ref().is_none_or(|(k, _)| *k != key) {
+                let plants = src.map(|i| {
+                    let sim = &envs[i].data.sim;
+                    ModelAt {
+                        model: sim.model(),
+                        payload_kg: sim.payload(),
+                    }
+                });
+                lanes = Some((key, PlantLanes::new(&plants)));
+            }
+            let Some((_, plant)) = lanes.as_ref() else {
+                break;
+            };
+            let x = group::to_lanes(&src.map(|i| *envs[i].data.sim.state()));
+            let step = |i: usize| prepared[i].as_ref().map(|(p, _)| p);
+            let u: [Actuation<Lanes<GROUP>>; 3] = std::array::from_fn(|k| {
+                group::actuation(&src.map(|i| step(i).map_or(Inputs::default(), |p| p.inputs[k])))
+            });
+            let ext = group::ext_wrench(
+                &src.map(|i| prepared[i].as_ref().map_or(Wrench::default(), |(_, w)| *w)),
+            );
+            let (next, ok) = group::rk4_lanes(plant, &x, &u, &ext, dt, gravity);
+            for (i, e) in envs.iter_mut().enumerate() {
+                let (Some((p, _)), Some(plan)) = (prepared[i].as_ref(), plans[i].as_mut()) else {
+                    continue;
+                };
+                let lane = ok.0[i].then(|| group::lane_state(&next, i));
+                if !e.after_physics(plan, lane, p) {
+                    plan.diverged = true;
+                }
+            }
+        }
+        for (i, e) in envs.iter_mut().enumerate() {
+            if let Some(plan) = plans[i].take() {
+                infos[i] = e.end_step(plan, &mut obs[i * od..][..od]);
+            }
+        }
+    }
+
+    /// The start of an agent step: the action decoded, the reference set point moved, the
+    /// period's accumulators opened.
+    fn begin_step(&mut self, action: &[f32]) -> StepPlan {
         let sh = self.shared.clone();
         let cfg = &sh.config;
         let na = sh.spec.act_dim;
@@ -576,9 +720,6 @@ impl Env {
         } else {
             a
         };
-        let dt = sh.dt;
-        // The controllers run on the nominal plant (see `reset`).
-        let model = sh.model.clone();
         let motor = self.decode_motor(&applied);
         let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
         let residual: [f64; 6] =
@@ -617,65 +758,114 @@ impl Env {
 
         let r = &cfg.randomization;
         let wind_on = r.wind_speed[1] > 0.0 || r.wind_gust_std > 0.0;
-        let mut diverged = false;
         // The period's measurements (ψ unwrapped from the first) and velocity estimates.
-        let mut samples = PeriodFit::new(self.data.q_meas[5]);
-        let mut v_sum = [0.0f64; 8];
-        let mut v_count = 0u32;
-        for _ in 0..sh.substeps {
-            let t = self.time();
-            let u = match cfg.action_mode {
-                ActionMode::Motor => motor,
-                ActionMode::Dob => {
-                    self.data
-                        .ctrl
-                        .step_acceleration(&model, &self.data.q_meas, &qdd, dt)
-                        .inputs
-                }
-                ActionMode::Setpoint => {
-                    self.data
-                        .ctrl
-                        .step(&model, &self.data.q_meas, &self.data.inner.eval(t), dt)
-                        .inputs
-                }
-                ActionMode::Residual => {
-                    let r = self.data.inner.eval(t);
-                    self.data
-                        .ctrl
-                        .step_residual(&model, &self.data.q_meas, &r, &residual, dt)
-                        .inputs
-                }
-            };
-            if cfg.action_mode != ActionMode::Motor {
-                for (s, v) in v_sum.iter_mut().zip(self.data.ctrl.velocity_estimates()) {
-                    *s += v;
-                }
-                v_count += 1;
-            }
-            // Saturated once: what the plant applies, for the statistics and the step.
-            let u = self.delayed(u).saturated(&self.data.model);
-            let applied_u = self.data.sim.applied_saturated(&u).to_array();
-            self.accumulate_inputs(&applied_u);
-            self.data.task.before_physics_step(cfg, t, &self.data.sim);
-            let mut force = self.data.wind + self.data.gust;
-            if wind_on {
-                let air =
-                    self.data.wind_mean + self.data.wind_gust - self.data.sim.state().vel_world();
-                force += r.drag_area * air.norm() * air;
-            }
-            let ext = Wrench {
-                force_world: force,
-                torque_world: Vector3::zeros(),
-            };
-            if self.data.sim.step_saturated(&u, &ext).is_err() {
-                diverged = true;
-                break;
-            }
-            self.data.phys_step += 1;
-            self.apply_schedule();
-            self.data.q_meas = self.measure();
-            samples.add(&self.data.q_meas);
+        let samples = PeriodFit::new(self.data.q_meas[5]);
+        StepPlan {
+            sh: sh.clone(),
+            a,
+            motor,
+            qdd,
+            residual,
+            gripper_closed,
+            wind_on,
+            diverged: false,
+            samples,
+            v_sum: [0.0; 8],
+            v_count: 0,
         }
+    }
+
+    /// One 1 kHz substep up to the physics: the controller's command (in every mode but
+    /// `motor`), the actuator delay and saturation, the task's events, the wind.
+    fn substep_inputs(&mut self, sh: &EnvShared, plan: &mut StepPlan) -> (Inputs, Wrench) {
+        let cfg = &sh.config;
+        let dt = sh.dt;
+        // The controllers run on the nominal plant (see `reset`).
+        let model = &sh.model;
+        let r = &cfg.randomization;
+        let t = self.time();
+        let u = match cfg.action_mode {
+            ActionMode::Motor => plan.motor,
+            ActionMode::Dob => {
+                self.data
+                    .ctrl
+                    .step_acceleration(model, &self.data.q_meas, &plan.qdd, dt)
+                    .inputs
+            }
+            ActionMode::Setpoint => {
+                self.data
+                    .ctrl
+                    .step(model, &self.data.q_meas, &self.data.inner.eval(t), dt)
+                    .inputs
+            }
+            ActionMode::Residual => {
+                let r = self.data.inner.eval(t);
+                self.data
+                    .ctrl
+                    .step_residual(model, &self.data.q_meas, &r, &plan.residual, dt)
+                    .inputs
+            }
+        };
+        if cfg.action_mode != ActionMode::Motor {
+            for (s, v) in plan
+                .v_sum
+                .iter_mut()
+                .zip(self.data.ctrl.velocity_estimates())
+            {
+                *s += v;
+            }
+            plan.v_count += 1;
+        }
+        // Saturated once: what the plant applies, for the statistics and the step.
+        let u = self.delayed(u).saturated(&self.data.model);
+        let applied_u = self.data.sim.applied_saturated(&u).to_array();
+        self.accumulate_inputs(&applied_u);
+        self.data.task.before_physics_step(cfg, t, &self.data.sim);
+        let mut force = self.data.wind + self.data.gust;
+        if plan.wind_on {
+            let air = self.data.wind_mean + self.data.wind_gust - self.data.sim.state().vel_world();
+            force += r.drag_area * air.norm() * air;
+        }
+        let ext = Wrench {
+            force_world: force,
+            torque_world: Vector3::zeros(),
+        };
+        (u, ext)
+    }
+
+    /// One substep after the physics: the sim takes the integrated state (false: it
+    /// diverged), the schedule and the measurements move on.
+    fn after_physics(
+        &mut self,
+        plan: &mut StepPlan,
+        next: Option<State>,
+        p: &PreparedStep,
+    ) -> bool {
+        if self.data.sim.finish_step(next, p).is_err() {
+            return false;
+        }
+        self.data.phys_step += 1;
+        self.apply_schedule();
+        self.data.q_meas = self.measure();
+        plan.samples.add(&self.data.q_meas);
+        true
+    }
+
+    /// The end of an agent step: observation, task logic, terminations and reward.
+    fn end_step(&mut self, plan: StepPlan, obs: &mut [f32]) -> StepInfo {
+        let StepPlan {
+            sh,
+            a,
+            gripper_closed,
+            diverged,
+            samples,
+            v_sum,
+            v_count,
+            ..
+        } = plan;
+        let cfg = &sh.config;
+        let na = sh.spec.act_dim;
+        let r = &cfg.randomization;
         if let Some(q) = samples.last() {
             self.data.q_obs = q;
         }
@@ -929,6 +1119,26 @@ impl Env {
             *i = (*i + v * dt).clamp(-s, s);
         }
     }
+}
+
+/// What an agent step carries from its start through its 1 kHz substeps to its end
+/// ([`Env::step`], [`Env::step_group`]).
+struct StepPlan {
+    sh: Arc<EnvShared>,
+    /// The action as given (clipped), for the reward.
+    a: [f64; MAX_ACT],
+    /// The motor command of `motor` mode.
+    motor: Inputs,
+    /// `dob` mode's ζ accelerations.
+    qdd: [f64; 6],
+    /// `residual` mode's correction.
+    residual: [f64; 6],
+    gripper_closed: bool,
+    wind_on: bool,
+    diverged: bool,
+    samples: PeriodFit,
+    v_sum: [f64; 8],
+    v_count: u32,
 }
 
 /// An action component as an agent hands it over: clipped to `[−1, 1]`, rounded to f32.
