@@ -127,7 +127,7 @@ bench-python: python
 # The README's Performance block: physics and env steps/s against MuJoCo, N = 1 ... 4096, 1 and
 # 2 threads, in one run (about 5 min; run it on an otherwise idle machine).
 bench-scaling: python
-	$(VPY) bench/bench_scaling.py --readme --json $(RESULTS)/bench-scaling.json
+	$(VPY) bench/bench_scaling.py --runs 5 --readme --json $(RESULTS)/bench-scaling.json
 
 clean:
 	$(CARGO) clean

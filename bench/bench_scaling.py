@@ -14,12 +14,14 @@
    reward or reset at all (so the comparison flatters MuJoCo).
 
 The actions are fixed per step and env, near hover (the same for both simulators in
-``motor`` mode). Every figure is the median of 5 timed blocks of about ``--block`` seconds.
+``motor`` mode). Every figure is the median of 5 timed blocks of about ``--block`` seconds;
+``--runs R`` repeats the whole measurement R times and reports each figure's median over them
+(``make bench-scaling``: 5 runs, about 10 minutes).
 ``--json FILE`` writes the results; ``--readme`` rewrites the README's Performance block
 (between ``<!-- performance:begin -->`` and ``<!-- performance:end -->``) from this run;
 ``--before FILE`` shows an earlier run's ratios beside (the committed runs are in
 ``bench/results/``); ``--render FILE`` renders a saved run instead of measuring.
-Usage: ``python bench/bench_scaling.py [--quick] [--json FILE] [--before FILE] [--render FILE] [--readme]``.
+Usage: ``python bench/bench_scaling.py [--quick] [--runs R] [--json FILE] [--before FILE] [--render FILE] [--readme]``.
 """
 
 from __future__ import annotations
@@ -180,6 +182,64 @@ def batch_rates(
     return ours, theirs
 
 
+def measure(
+    model: quadmanip.Model,
+    mj: mujoco.MjModel,
+    s0: np.ndarray,
+    hover_n: float,
+    hover_a: float,
+    sizes: list[int],
+    block: float,
+    physics_steps: int,
+) -> dict:
+    """One run of every measurement (each the median of 5 timed blocks)."""
+    ours, theirs = physics_rates(model, mj, s0, hover_n, physics_steps)
+    print(
+        f"physics steps/s, 1 thread: quadmanip {ours:,.0f}  MuJoCo {theirs:,.0f}  ratio {ours / theirs:.2f}x",
+        flush=True,
+    )
+    trajectories = 64
+    b_ours, b_theirs = batch_rates(model, mj, s0, hover_n, trajectories, physics_steps // trajectories * 4)
+    print(
+        f"physics steps/s, 1 thread, {trajectories} at once: quadmanip {b_ours:,.0f}  MuJoCo {b_theirs:,.0f}  "
+        f"ratio {b_ours / b_theirs:.2f}x",
+        flush=True,
+    )
+    env: dict[str, dict[str, dict[str, float]]] = {}
+    mjenv: dict[str, dict[str, float]] = {}
+    for t in (1, 2):
+        mjenv[str(t)] = {}
+        for n in sizes:
+            mjenv[str(t)][str(n)] = mujoco_rate(mj, s0, n, t, block, hover_n)
+        for mode in MODES:
+            env.setdefault(mode, {})[str(t)] = {}
+            for n in sizes:
+                rate = quadmanip_rate(mode, n, t, block, hover_a)
+                env[mode][str(t)][str(n)] = rate
+                extra = (
+                    f"  MuJoCo {mjenv[str(t)][str(n)]:,.0f}  ratio {rate / mjenv[str(t)][str(n)]:.2f}x"
+                    if mode == "motor"
+                    else ""
+                )
+                print(f"{mode:<9} threads {t}  N {n:>5}: {rate:>10,.0f} env steps/s{extra}", flush=True)
+    return {
+        "physics": {"quadmanip": ours, "mujoco": theirs},
+        "physics_batch": {"quadmanip": b_ours, "mujoco": b_theirs, "trajectories": trajectories},
+        "env": env,
+        "mujoco_env": mjenv,
+    }
+
+
+def median_of(runs: list[dict]) -> dict:
+    """Every figure of several runs (same keys) as its median over the runs."""
+    first = runs[0]
+    if isinstance(first, dict):
+        return {k: median_of([r[k] for r in runs]) for k in first}
+    if isinstance(first, int):
+        return first
+    return float(np.median(runs))
+
+
 def commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
@@ -238,8 +298,9 @@ def markdown(r: dict, before: dict | None = None) -> str:
         head += f" ratio at {before['commit']} ({before['date']}) |"
         rule += "---|"
     lines = [
-        f"Measured by `python bench/bench_scaling.py --readme` at {r['commit']} on {r['machine']} "
-        f"({r['date']}; medians of 5 blocks; the machine is shared and noisy, so read ratios, not digits).",
+        f"Measured by `python bench/bench_scaling.py --runs {r.get('runs', 1)} --readme` at {r['commit']} on "
+        f"{r['machine']} ({r['date']}; each figure the median of {r.get('runs', 1)} run(s), each run's the "
+        "median of 5 blocks; the machine is shared and noisy, so read ratios, not digits).",
         "",
         head,
         rule,
@@ -278,6 +339,7 @@ def main() -> None:
     ap.add_argument("--block", type=float, default=0.4, help="seconds per timed block")
     ap.add_argument("--json", type=Path, help="write the results to this file")
     ap.add_argument("--readme", action="store_true", help="rewrite the README's Performance block")
+    ap.add_argument("--runs", type=int, default=1, help="whole runs; each figure is their median")
     ap.add_argument("--before", type=Path, help="an earlier run's JSON, whose ratios the block shows beside")
     ap.add_argument("--render", type=Path, help="render this run's JSON instead of measuring")
     args = ap.parse_args()
@@ -305,46 +367,14 @@ def main() -> None:
     s0[3] = 1.0
     s0[7:9] = [0.5, 0.3]
     physics_steps = 2_000 if args.quick else 20_000
-    ours, theirs = physics_rates(model, mj, s0, hover_n, physics_steps)
-    print(
-        f"physics steps/s, 1 thread: quadmanip {ours:,.0f}  MuJoCo {theirs:,.0f}  ratio {ours / theirs:.2f}x",
-        flush=True,
-    )
-    trajectories = 64
-    b_ours, b_theirs = batch_rates(model, mj, s0, hover_n, trajectories, physics_steps // trajectories * 4)
-    print(
-        f"physics steps/s, 1 thread, {trajectories} at once: quadmanip {b_ours:,.0f}  MuJoCo {b_theirs:,.0f}  "
-        f"ratio {b_ours / b_theirs:.2f}x",
-        flush=True,
-    )
-
-    env: dict[str, dict[str, dict[str, float]]] = {}
-    mjenv: dict[str, dict[str, float]] = {}
-    for t in (1, 2):
-        mjenv[str(t)] = {}
-        for n in sizes:
-            mjenv[str(t)][str(n)] = mujoco_rate(mj, s0, n, t, block, hover_n)
-        for mode in MODES:
-            env.setdefault(mode, {})[str(t)] = {}
-            for n in sizes:
-                rate = quadmanip_rate(mode, n, t, block, hover_a)
-                env[mode][str(t)][str(n)] = rate
-                extra = (
-                    f"  MuJoCo {mjenv[str(t)][str(n)]:,.0f}  ratio {rate / mjenv[str(t)][str(n)]:.2f}x"
-                    if mode == "motor"
-                    else ""
-                )
-                print(f"{mode:<9} threads {t}  N {n:>5}: {rate:>10,.0f} env steps/s{extra}", flush=True)
-
+    runs = [measure(model, mj, s0, hover_n, hover_a, sizes, block, physics_steps) for _ in range(max(1, args.runs))]
     result = {
         "commit": commit(),
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "sizes": sizes,
-        "physics": {"quadmanip": ours, "mujoco": theirs},
-        "physics_batch": {"quadmanip": b_ours, "mujoco": b_theirs, "trajectories": trajectories},
-        "env": env,
-        "mujoco_env": mjenv,
+        "runs": len(runs),
+        **median_of(runs),
     }
     block_md = markdown(result, before)
     print()

@@ -54,3 +54,8 @@ def test_the_readme_block_is_replaced_in_place(tmp_path: Path) -> None:
     (tmp_path / "bare.md").write_text("no markers\n")
     with pytest.raises(SystemExit, match="performance:begin"):
         bench_scaling.write_readme("x", tmp_path / "bare.md")
+
+
+def test_runs_combine_by_median_per_figure() -> None:
+    runs = [{"sizes": 3, "physics": {"quadmanip": v, "mujoco": 10.0 * v}} for v in (5.0, 1.0, 3.0)]
+    assert bench_scaling.median_of(runs) == {"sizes": 3, "physics": {"quadmanip": 3.0, "mujoco": 30.0}}

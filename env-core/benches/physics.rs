@@ -16,7 +16,7 @@ use quadmanip_core::control::{
 };
 use quadmanip_core::dynamics::group::{PlantLanes, rk4_step_group};
 use quadmanip_core::dynamics::{
-    GenVec, Inputs, ModelAt, State, Wrench, crba, rk4_step, state_derivative,
+    GenVec, Inputs, ModelAt, State, Wrench, crba, rk4_step, rollout, state_derivative,
 };
 use quadmanip_core::sim::{Sim, SimConfig};
 
@@ -104,6 +104,20 @@ fn bench(c: &mut Criterion) {
     }
     grouped::<4>(&mut g, &model, x);
     grouped::<8>(&mut g, &model, x);
+    // `Model.rollout`'s path, per step: 1000 RK4 steps from rest through `dynamics::rollout`.
+    let hover = [2.943, 2.943, 2.943, 2.943, 0.0, 0.0].repeat(1000);
+    let mut traj = vec![0.0; 1001 * 17];
+    let rest = State::at_rest(Vector3::new(0.0, 0.0, 1.5), 0.0, [0.5, 0.3]);
+    g.bench_function("rollout_per_step", |b| {
+        b.iter_custom(|iters| {
+            let calls = iters.div_ceil(1000);
+            let t0 = Instant::now();
+            for _ in 0..calls {
+                rollout(black_box(&model), 0.0, &rest, &hover, 1e-3, &mut traj).unwrap();
+            }
+            t0.elapsed().mul_f64(iters as f64 / (calls * 1000) as f64)
+        })
+    });
     let mut sim = Sim::new(Arc::new(Model::qms()), SimConfig::default(), x).unwrap();
     g.bench_function("sim_step_1khz", |b| {
         b.iter(|| {
