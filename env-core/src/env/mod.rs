@@ -589,7 +589,9 @@ impl Env {
     /// Steps the envs of `envs` whose `active` flag is set, as [`Env::step`] would one by
     /// one — bit for bit — but with their 1 kHz physics in one group of SIMD lanes
     /// ([`crate::dynamics::group`]): `actions` and `obs` hold a row per env of `envs`,
-    /// `infos` receives the active envs' step infos. At most [`GROUP`] envs.
+    /// `infos` receives the active envs' step infos. At most [`GROUP`] envs, of one
+    /// configuration (a batch's; envs of different ones step one by one, with the first
+    /// active env's row sizes).
     pub fn step_group(
         envs: &mut [Env],
         active: &[bool],
