@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -264,6 +265,15 @@ def test_a_server_that_stops_answering_raises_after_the_timeout(make_server, str
     venv.reset(seed=0)
     venv.step(venv.unwrapped.reference_actions())
     os.kill(srv.proc.pid, signal.SIGSTOP)
+    # Step only once every server thread has stopped: `kill` returns before a busy machine has
+    # stopped them (CI once saw the step answered, with two trainings beside it).
+    stopped_by = time.monotonic() + 10.0
+    while not all(
+        t.joinpath("stat").read_text().rsplit(")", 1)[1].split()[0] == "T"
+        for t in Path(f"/proc/{srv.proc.pid}/task").iterdir()
+    ):
+        assert time.monotonic() < stopped_by, "the server did not stop"
+        time.sleep(0.001)
     try:
         t0 = time.monotonic()
         with pytest.raises(errors.ServerUnavailableError):
