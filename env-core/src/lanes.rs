@@ -6,8 +6,8 @@
 //! operation as on `f64` (Rust never contracts `a * b + c` into a fused multiply-add), so a
 //! lane of a grouped computation is bit for bit the single-env computation of that env. The
 //! compiler turns the lane loops into vector instructions: SSE2 pairs on baseline x86-64, AVX2
-//! or AVX-512 inside the `#[target_feature]` entry points of [`crate::dynamics::group`], chosen
-//! at run time. Transcendental functions (`sin`, `cos`, `exp`) are called lane by lane through
+//! inside the `#[target_feature]` entry point of [`crate::dynamics::group`], chosen at run
+//! time. Transcendental functions (`sin`, `cos`, `exp`) are called lane by lane through
 //! the same libm as the scalar path, which keeps them bitwise equal too.
 //!
 //! Branches become masks: [`Real::select`] picks per lane, [`Mask`] combines lane predicates.
