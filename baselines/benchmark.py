@@ -95,11 +95,14 @@ SWEEP_UNITS = {
 
 
 def full_horizon(task: str) -> dict[str, Any]:
-    """What the benchmark sets for every policy: no early termination on success."""
+    """What the benchmark sets for every policy: no early termination on success, and on
+    ``PickPlace-v1`` the task's own carry (the goal moves on at the grasp), so that a policy
+    trained with a ``carry_delay`` is measured on the same episodes as every other one (the
+    pick transient is measured on a second run with the delay, for all alike)."""
     if task.startswith("Reach"):
         return {"reach": {"terminate_on_success": False}}
     if task.startswith("PickPlace"):
-        return {"pick_place": {"terminate_on_success": False}}
+        return {"pick_place": {"terminate_on_success": False, "carry_delay": 0.0}}
     return {}
 
 

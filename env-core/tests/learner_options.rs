@@ -587,3 +587,170 @@ fn error_integral_case(heading: bool) {
         assert!(e.to_string().contains(field), "{e}");
     }
 }
+
+/// `actions.residual_washout`: the correction reaching the DOB is the action's residual minus
+/// its low-pass, whose state the policy sees as `lp_res_*` (exactly its recursion, zero after
+/// a reset and carried by a saved state). A step passes at once and a held residual fades:
+/// the plant's Z offset is the `r/K_P` of the plain mode at first, nearly none a few τ later.
+/// A zero residual is the plain mode bit for bit; in another mode the option is refused.
+#[test]
+fn the_residual_washout_passes_steps_and_fades_constant_corrections() {
+    let mut plain = EnvConfig::new(TaskKind::Reach, ActionMode::Residual);
+    plain.reach.terminate_on_success = false;
+    let tau = 0.5;
+    let mut cfg = plain.clone();
+    cfg.actions.residual_washout = Some(tau);
+    let (mut a, mut b) = (batch(plain.clone(), 1, 5), batch(cfg.clone(), 1, 5));
+    let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+    assert_eq!(db, da + 6);
+    let names: Vec<String> = ["ddX", "ddY", "ddZ", "ddpsi", "ddtheta1", "ddtheta2"]
+        .iter()
+        .map(|n| format!("lp_res_{n}"))
+        .collect();
+    assert_eq!(b.spec().obs_names[da..], names);
+    assert_eq!(b.spec().obs_low[da..], [-1.0; 6]);
+    // A zero residual: the plain mode, bit for bit, and a low-pass that stays zero.
+    for _ in 0..50 {
+        a.step(&[0.0; 6]).unwrap();
+        b.step(&[0.0; 6]).unwrap();
+        assert_eq!(a.observations(), &b.observations()[..da]);
+        assert!(b.observations()[da..].iter().all(|v| *v == 0.0));
+    }
+    // A held residual on Z̈ from rest at the goal: the plain mode's Z offset settles at r/K_P.
+    let kp = DobGains::tuned().kp_zeta[2];
+    let mut act = [0.0f32; 6];
+    act[2] = 0.5;
+    let r = 0.5 * cfg.actions.residual_scale[2];
+    let z = |b: &Batch| b.env(0).unwrap().sim().state().pos_world().z;
+    let (mut with, mut without, mut held) = (
+        batch(cfg.clone(), 1, 5),
+        batch(cfg.clone(), 1, 5),
+        batch(plain, 1, 5),
+    );
+    let dt = with.spec().control_dt;
+    let alpha = 1.0 - (-dt / tau).exp();
+    let (mut early, mut saved) = (0.0f64, None);
+    for k in 1..=500 {
+        with.step(&act).unwrap();
+        without.step(&[0.0; 6]).unwrap();
+        held.step(&act).unwrap();
+        // The observed low-pass is the recursion's: a·(1 − (1 − α)^k).
+        let lp = f64::from(with.observations()[db - 4]);
+        let want = 0.5 * (1.0 - (1.0 - alpha).powi(k));
+        assert!((lp - want).abs() < 1e-6, "step {k}: lp {lp} vs {want}");
+        early = early.max((z(&with) - z(&without)).abs());
+        if k == 100 {
+            saved = Some(with.state());
+        }
+    }
+    let plain_shift = z(&held) - z(&without);
+    assert!((plain_shift - r / kp).abs() < 0.1 * r / kp, "{plain_shift}");
+    // The step reached the plant (an early offset of the same sign, a good part of r/K_P)...
+    assert!(
+        early > 0.2 * r / kp,
+        "early offset {early} vs r/K_P {}",
+        r / kp
+    );
+    // ... and 10 s = 20 τ later the DOB alone holds the goal.
+    let late = (z(&with) - z(&without)).abs();
+    assert!(
+        late < 0.01 * r / kp,
+        "late offset {late} vs r/K_P {}",
+        r / kp
+    );
+    // A saved state carries the filter: the same continuation, bit for bit; a reset clears it.
+    let saved = saved.unwrap();
+    let (mut c, mut d) = (
+        Batch::from_state(&saved, None).unwrap(),
+        Batch::from_state(&saved, None).unwrap(),
+    );
+    for _ in 0..20 {
+        c.step(&act).unwrap();
+        d.step(&act).unwrap();
+    }
+    assert_eq!(c.observations(), d.observations());
+    assert!(c.observations()[db - 6..].iter().any(|v| *v != 0.0));
+    c.reset(Some(9)).unwrap();
+    assert!(c.observations()[db - 6..].iter().all(|v| *v == 0.0));
+    // Refused outside `residual` mode, and for a τ that is not positive.
+    for (mode, tau) in [(ActionMode::Dob, 0.5), (ActionMode::Residual, 0.0)] {
+        let ov = serde_json::json!({"actions": {"residual_washout": tau}});
+        let e = EnvConfig::with_overrides(TaskKind::Reach, mode, &ov).and_then(|c| c.validate());
+        assert!(
+            e.unwrap_err()
+                .to_string()
+                .contains("actions.residual_washout"),
+            "{mode} {tau}"
+        );
+    }
+}
+
+/// `observation.dob_disturbance`: each entry is its formula over the DOB's own estimate (bit
+/// for bit, at every step), about zero for the nominal plant at rest, and a held unknown
+/// payload shows on Z and the joints. Refused where no DOB runs under the agent.
+#[test]
+fn the_dob_disturbance_entries_show_an_unseen_payload() {
+    use quadmanip_core::control::Controller;
+    use quadmanip_core::control::dob::gravity_load_paper;
+    use quadmanip_core::env::DISTURBANCE_ENTRIES;
+    use quadmanip_core::kinematics::ZETA_INDEX;
+    let mut plain = EnvConfig::new(TaskKind::Reach, ActionMode::Residual);
+    plain.reach.terminate_on_success = false;
+    let scale = [2.0, 100.0];
+    let mut cfg = plain.clone();
+    cfg.observation.dob_disturbance = Some(scale);
+    let mut heavy = cfg.clone();
+    heavy.randomization.payload_kg = [0.2, 0.2];
+    let (mut a, mut b, mut c) = (batch(plain, 1, 3), batch(cfg, 1, 3), batch(heavy, 1, 3));
+    let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+    assert_eq!(db, da + 6);
+    assert_eq!(b.spec().obs_names[da..], DISTURBANCE_ENTRIES);
+    assert_eq!(b.spec().obs_high[da..], [1.0; 6]);
+    let formula = |batch: &Batch| -> Vec<f32> {
+        let env = batch.env(0).unwrap();
+        let Controller::Dob(dob) = env.controller() else {
+            panic!("the DOB runs in residual mode");
+        };
+        let q = env.measured_q();
+        let g = gravity_load_paper(&env.shared().model, 0.0, &q);
+        let tau = dob.zeta_disturbance();
+        (0..6)
+            .map(|k| {
+                let s = if k < 3 { scale[0] } else { scale[1] };
+                ((tau[k] - g[ZETA_INDEX[k]]) / (dob.gains.mn_zeta[k] * s)).tanh() as f32
+            })
+            .collect()
+    };
+    for _ in 0..400 {
+        for x in [&mut a, &mut b, &mut c] {
+            x.step(&[0.0; 6]).unwrap();
+        }
+        assert_eq!(a.observations(), &b.observations()[..da]);
+        for x in [&b, &c] {
+            assert_eq!(&x.observations()[da..], formula(x).as_slice());
+        }
+    }
+    // 8 s in, at rest at the goal: the nominal plant's estimate is its gravity load...
+    let (light, loaded) = (&b.observations()[da..], &c.observations()[da..]);
+    assert!(light.iter().all(|v| v.abs() < 0.02), "{light:?}");
+    // ... and 200 g held at the gripper shows as weight on Z and as load on the wrist joint
+    // (the shoulder's share depends on the arm's pose: small at this episode's goal).
+    for k in [2, 5] {
+        assert!(
+            loaded[k].abs() > 0.05,
+            "{}: {loaded:?}",
+            DISTURBANCE_ENTRIES[k]
+        );
+    }
+    for (mode, controller) in [("motor", "dob"), ("setpoint", "fmrlc")] {
+        let ov = serde_json::json!({"controller": controller, "observation": {"dob_disturbance": [2.0, 100.0]}});
+        let m: ActionMode = mode.parse().unwrap();
+        let e = EnvConfig::with_overrides(TaskKind::Reach, m, &ov).and_then(|c| c.validate());
+        assert!(
+            e.unwrap_err()
+                .to_string()
+                .contains("observation.dob_disturbance"),
+            "{mode} {controller}"
+        );
+    }
+}

@@ -352,6 +352,12 @@ impl DobController {
         paper_order_velocities(&self.zeta_velocity(), &self.sigma)
     }
 
+    /// The ζ channels' disturbance estimates `τ̂_dis` (eq. 21; `[F_X, F_Y, F_Z, τ_ψ, τ_1, τ_2]`),
+    /// those the next call starts from.
+    pub fn zeta_disturbance(&self) -> [f64; 6] {
+        self.zeta.map(|c| c.disturbance())
+    }
+
     /// The current velocity estimates of ζ.
     pub fn zeta_velocity(&self) -> [f64; 6] {
         self.zeta.map(|c| c.velocity())

@@ -255,6 +255,15 @@ pub struct ActionScaling {
     /// `residual` mode: the correction added to the DOB's q̈_des per unit action,
     /// `[Ẍ, Ÿ, Z̈, ψ̈, θ̈1, θ̈2]` (m/s², rad/s²).
     pub residual_scale: [f64; 6],
+    /// `residual` mode: when set, the time constant τ (s) of a first-order washout (high-pass)
+    /// filter between the agent and the DOB. What reaches q̈_des is the correction minus its
+    /// low-pass at τ (updated at the agent rate, zero at every reset): a step — a pick's
+    /// feed-forward — passes at once, while a constant correction fades as e^(−t/τ), so that
+    /// the DOB alone sets the steady state (a residual that never settles at exactly zero
+    /// leaves an offset `r/K_P` otherwise). The filter's state, the low-pass over
+    /// `residual_scale` in [−1, 1], is observed last as `lp_res_*`. Default none.
+    #[serde(default)]
+    pub residual_washout: Option<f64>,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -281,6 +290,7 @@ impl Default for ActionScaling {
             motor_joint_scale: None,
             motor_gravity_feedforward: false,
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
+            residual_washout: None,
         }
     }
 }
@@ -409,6 +419,16 @@ pub struct ObservationConfig {
     /// memoryless policy needs to cancel a steady offset (integral action; default off).
     #[serde(default)]
     pub error_integral: Option<ErrorIntegral>,
+    /// `[s_p (m/s²), s_a (rad/s²)]`: appends, after the error integral, the DOB's ζ
+    /// disturbance estimates beyond the nominal plant's gravity load at the measured pose, as
+    /// accelerations through the channels' nominal inertias, squashed:
+    /// `tanh((τ̂_dis,k − G_k(q_meas)) / (M_n,k · s))` (`s_p` on X, Y, Z, `s_a` on ψ, θ1, θ2),
+    /// named `dis_X … dis_theta2`. What a policy on top of the DOB cannot otherwise know of a
+    /// load it does not see — an unobserved object's weight, a steady wind — e.g. to take a
+    /// held object's load off at its release. The DOB controller in `dob`, `setpoint` or
+    /// `residual` mode only. Default none.
+    #[serde(default)]
+    pub dob_disturbance: Option<[f64; 2]>,
 }
 
 /// `observation.error_integral`: the time integral of the six measured ζ-space goal errors
@@ -739,6 +759,18 @@ impl EnvConfig {
                 pos(&format!("actions.motor_joint_scale[{k}]"), *v)?;
             }
         }
+        if let Some(tau) = self.actions.residual_washout {
+            pos("actions.residual_washout", tau)?;
+            if self.action_mode != ActionMode::Residual {
+                return Err(Error::config(
+                    "actions.residual_washout",
+                    format!(
+                        "filters the `residual` mode's correction; this env's action mode is `{}`",
+                        self.action_mode
+                    ),
+                ));
+            }
+        }
         if let Some(t) = self.actions.setpoint_move_time {
             if !(t.is_finite() && t >= 0.0) {
                 return Err(Error::config("actions.setpoint_move_time", "must be >= 0"));
@@ -762,6 +794,19 @@ impl EnvConfig {
             pos("observation.error_integral.scale[0]", i.scale[0])?;
             pos("observation.error_integral.scale[1]", i.scale[1])?;
             pos("observation.error_integral.band", i.band)?;
+        }
+        if let Some(s) = self.observation.dob_disturbance {
+            pos("observation.dob_disturbance[0]", s[0])?;
+            pos("observation.dob_disturbance[1]", s[1])?;
+            if self.action_mode == ActionMode::Motor || self.controller != ControllerKind::Dob {
+                return Err(Error::config(
+                    "observation.dob_disturbance",
+                    format!(
+                        "observes the DOB controller's estimates, which run in `dob`, `setpoint` and `residual` mode with `controller = \"dob\"`; this env has `{}` mode with `{}`",
+                        self.action_mode, self.controller
+                    ),
+                ));
+            }
         }
         if !(0.0..=1.0).contains(&rc.start_at_goal) {
             return Err(Error::config(

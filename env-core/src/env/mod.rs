@@ -63,8 +63,8 @@ pub use config::{
 pub use reference::ReferenceCost;
 pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
 pub use spec::{
-    EnvSpec, FINE_ERROR_ENTRIES, FINE_HEADING_ENTRIES, HEADING_ENTRIES, INTEGRAL_ENTRIES,
-    INTEGRAL_HEADING_NAMES, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry,
+    DISTURBANCE_ENTRIES, EnvSpec, FINE_ERROR_ENTRIES, FINE_HEADING_ENTRIES, HEADING_ENTRIES,
+    INTEGRAL_ENTRIES, INTEGRAL_HEADING_NAMES, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry,
 };
 pub use stats::EpisodeStats;
 pub use termination::Termination;
@@ -187,6 +187,12 @@ impl EnvShared {
                 .to_string()
             }));
         }
+        if config.observation.dob_disturbance.is_some() {
+            obs_names.extend(DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()));
+        }
+        if config.actions.residual_washout.is_some() {
+            obs_names.extend(action_names.iter().take(6).map(|a| format!("lp_{a}")));
+        }
         let (obs_low, obs_high) = observation_bounds(&config, act_dim);
         let dt = 1.0 / config.physics_hz;
         let substeps = config.substeps();
@@ -285,6 +291,9 @@ pub(crate) struct EnvData {
     prev_action: [f32; MAX_ACT],
     /// `observation.error_integral`'s integral (m·s, rad·s; zero without it).
     err_int: [f64; 6],
+    /// `actions.residual_washout`'s low-pass of the correction (m/s², rad/s²; zero without it).
+    #[serde(default)]
+    res_lp: [f64; 6],
     latency: usize,
     /// The latency's action queue (f32, like `prev_action`).
     queue: [[f32; MAX_ACT]; MAX_LATENCY + 1],
@@ -351,6 +360,7 @@ impl Env {
                 steps: 0,
                 prev_action: [0.0f32; MAX_ACT],
                 err_int: [0.0; 6],
+                res_lp: [0.0; 6],
                 latency: 0,
                 queue: [[0.0f32; MAX_ACT]; MAX_LATENCY + 1],
                 wind: Vector3::zeros(),
@@ -412,6 +422,15 @@ impl Env {
     /// The simulator.
     pub fn sim(&self) -> &Sim {
         &self.data.sim
+    }
+    /// The controller running under the agent (the DOB or FMRLC; in `motor` mode the
+    /// reference's).
+    pub fn controller(&self) -> &Controller {
+        &self.data.ctrl
+    }
+    /// The last 1 kHz measurement of the paper's coordinates `q` (what the controller saw).
+    pub fn measured_q(&self) -> [f64; 8] {
+        self.data.q_meas
     }
     /// Simulated time since reset (s).
     pub fn time(&self) -> f64 {
@@ -494,6 +513,7 @@ impl Env {
         self.data.success = false;
         self.data.prev_action = [0.0f32; MAX_ACT];
         self.data.err_int = [0.0; 6];
+        self.data.res_lp = [0.0; 6];
         self.data.queue = [[0.0f32; MAX_ACT]; MAX_LATENCY + 1];
         self.data.task = task;
         let z0 = x0.q_paper();
@@ -724,8 +744,17 @@ impl Env {
         };
         let motor = self.decode_motor(&applied);
         let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
-        let residual: [f64; 6] =
+        let mut residual: [f64; 6] =
             std::array::from_fn(|k| applied[k] * cfg.actions.residual_scale[k]);
+        if let (ActionMode::Residual, Some(tau)) = (cfg.action_mode, cfg.actions.residual_washout) {
+            // Washout: y = x − lp, then lp ← lp + α (x − lp), α = 1 − e^(−Δt/τ).
+            let alpha = -(-sh.spec.control_dt / tau).exp_m1();
+            for (r, lp) in residual.iter_mut().zip(self.data.res_lp.iter_mut()) {
+                let x = *r;
+                *r = x - *lp;
+                *lp += alpha * (x - *lp);
+            }
+        }
         // `residual` mode sets the reference's set point exactly as a `setpoint`-mode agent
         // acting with the reference action (clipped, in f32) would.
         let set_by = match cfg.action_mode {
@@ -1095,6 +1124,26 @@ impl Env {
             {
                 let s = if length { int.scale[0] } else { int.scale[1] };
                 *dst = (v / s) as f32;
+            }
+            end += INTEGRAL_ENTRIES.len();
+        }
+        if let Some(scale) = sh.config.observation.dob_disturbance {
+            spec::write_dob_disturbance(
+                &self.data.ctrl,
+                &sh.model,
+                &self.data.q_meas,
+                scale,
+                &mut obs[end..],
+            );
+            end += DISTURBANCE_ENTRIES.len();
+        }
+        if sh.config.actions.residual_washout.is_some() {
+            for ((dst, lp), s) in obs[end..]
+                .iter_mut()
+                .zip(self.data.res_lp)
+                .zip(sh.config.actions.residual_scale)
+            {
+                *dst = (lp / s) as f32;
             }
         }
     }

@@ -9,7 +9,10 @@ use serde::{Deserialize, Serialize};
 
 use super::config::ActionMode;
 use super::config::EnvConfig;
-use crate::kinematics::{Pose, wrap_angle, zeta_of};
+use crate::control::Controller;
+use crate::control::dob::gravity_load_paper;
+use crate::kinematics::{Pose, ZETA_INDEX, wrap_angle, zeta_of};
+use crate::model::Model;
 use crate::task::TaskKind;
 
 /// What the observation is computed from at a step boundary: the control period's
@@ -472,6 +475,14 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
         low.extend([-1.0; 6]);
         high.extend([1.0; 6]);
     }
+    if o.dob_disturbance.is_some() {
+        low.extend([-1.0; 6]);
+        high.extend([1.0; 6]);
+    }
+    if cfg.actions.residual_washout.is_some() {
+        low.extend([-1.0; 6]);
+        high.extend([1.0; 6]);
+    }
     (low, high)
 }
 
@@ -486,6 +497,40 @@ pub const INTEGRAL_ENTRIES: [(&str, bool); 6] = [
     ("int_dtheta1_goal_q", false),
     ("int_dtheta2_goal_q", false),
 ];
+
+/// The entries of `observation.dob_disturbance`, in their order (after the error integral).
+pub const DISTURBANCE_ENTRIES: [&str; 6] = [
+    "dis_X",
+    "dis_Y",
+    "dis_Z",
+    "dis_psi",
+    "dis_theta1",
+    "dis_theta2",
+];
+
+/// Writes `observation.dob_disturbance`'s entries: per ζ channel `k`,
+/// `tanh((τ̂_dis,k − G_k(q_meas)) / (M_n,k · s))` with the DOB's estimate `τ̂_dis`, the nominal
+/// empty-handed plant's gravity load `G(q_meas)` (the DOB's own hover value) and `s` =
+/// `scale[0]` on lengths, `scale[1]` on angles; zeros for a controller without the estimate.
+pub(super) fn write_dob_disturbance(
+    ctrl: &Controller,
+    model: &Model,
+    q_meas: &[f64; 8],
+    scale: [f64; 2],
+    out: &mut [f32],
+) {
+    let Controller::Dob(dob) = ctrl else {
+        out[..6].fill(0.0);
+        return;
+    };
+    let tau = dob.zeta_disturbance();
+    let g = gravity_load_paper(model, 0.0, q_meas);
+    for (k, dst) in out[..6].iter_mut().enumerate() {
+        let s = if k < 3 { scale[0] } else { scale[1] };
+        let a = (tau[k] - g[ZETA_INDEX[k]]) / (dob.gains.mn_zeta[k] * s);
+        *dst = a.tanh() as f32;
+    }
+}
 
 /// The names of the first two [`INTEGRAL_ENTRIES`] with `heading_frame`.
 pub const INTEGRAL_HEADING_NAMES: [&str; 2] = ["int_h_dX_goal_q", "int_h_dY_goal_q"];
