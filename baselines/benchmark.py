@@ -95,15 +95,22 @@ SWEEP_UNITS = {
 
 
 def full_horizon(task: str) -> dict[str, Any]:
-    """What the benchmark sets for every policy: no early termination on success, and on
-    ``PickPlace-v1`` the task's own carry (the goal moves on at the grasp), so that a policy
-    trained with a ``carry_delay`` is measured on the same episodes as every other one (the
-    pick transient is measured on a second run with the delay, for all alike)."""
+    """What the benchmark sets for every policy: no early termination on success; the task's
+    own disturbances — its ``randomization`` and ``noise`` sections at their defaults — and on
+    ``PickPlace-v1`` its own carry (the goal moves on at the grasp). A policy is run with its
+    training configuration merged under this, so without it one trained with domain
+    randomisation, another noise setting or a ``carry_delay`` would be measured on other
+    episodes than every other policy (sweeps and the pick-transient run then set their own
+    values, for all alike)."""
+    import quadmanip
+
+    defaults = json.loads(quadmanip.default_config_json(task, "setpoint"))
+    out: dict[str, Any] = {"randomization": defaults["randomization"], "noise": defaults["noise"]}
     if task.startswith("Reach"):
-        return {"reach": {"terminate_on_success": False}}
+        out["reach"] = {"terminate_on_success": False}
     if task.startswith("PickPlace"):
-        return {"pick_place": {"terminate_on_success": False, "carry_delay": 0.0}}
-    return {}
+        out["pick_place"] = {"terminate_on_success": False, "carry_delay": 0.0}
+    return out
 
 
 def event_spans(task: str, run: Rollout) -> dict[str, list[tuple[int, int, int]]]:

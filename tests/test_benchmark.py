@@ -188,6 +188,26 @@ def test_every_policy_runs_the_same_held_out_episodes():
     assert not any((row == train_dob).all(axis=1).any() for row in eval_dob)
 
 
+def test_a_policys_training_disturbances_do_not_reach_the_benchmark():
+    # A policy trained with domain randomisation, another noise setting and a carry delay is
+    # benchmarked on the task's own episodes, those of every other policy.
+    from baselines.benchmark import full_horizon
+
+    trained = {
+        "randomization": {"motor_lag_probability": 0.5, "payload_kg": [0.0, 0.3]},
+        "noise": {"enabled": True},
+        "pick_place": {"carry_delay": 2.0},
+    }
+    policy = Policy("dob", "PickPlace-v1", trained)
+    mine = rollout(policy, 2, 3, {**full_horizon("PickPlace-v1"), "episode_seconds": 0.2})
+    ref = rollout(Policy("dob", "PickPlace-v1", {}), 2, 3, {**full_horizon("PickPlace-v1"), "episode_seconds": 0.2})
+    for key in ("randomization", "noise", "pick_place"):
+        assert mine.config[key] == ref.config[key], key
+    assert mine.config["randomization"]["motor_lag_probability"] == 0.0
+    assert mine.config["noise"]["enabled"] is False and mine.config["pick_place"]["carry_delay"] == 0.0
+    np.testing.assert_array_equal(mine.pos_err, ref.pos_err)
+
+
 def test_training_refuses_the_evaluation_stream(tmp_path):
     r = cli("train", "--set", '{"seed_stream": "eval"}', "--timesteps", "64", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "seed_stream" in r.stderr and "Traceback" not in r.stderr, r.stderr
