@@ -94,22 +94,39 @@ SWEEP_UNITS = {
 }
 
 
+# What defines a task's episodes (as opposed to a policy's interface: control rate, actions,
+# observation, reward, the DOB's gains): the benchmark pins these to the task's defaults.
+TASK_DEFINITION = (
+    "episode_seconds",
+    "physics_hz",
+    "plant",
+    "limits",
+    "randomization",
+    "noise",
+    "reach",
+    "pick_place",
+    "track",
+    "trajectory",
+)
+
+
 def full_horizon(task: str) -> dict[str, Any]:
-    """What the benchmark sets for every policy: no early termination on success; the task's
-    own disturbances — its ``randomization`` and ``noise`` sections at their defaults — and on
-    ``PickPlace-v1`` its own carry (the goal moves on at the grasp). A policy is run with its
-    training configuration merged under this, so without it one trained with domain
-    randomisation, another noise setting or a ``carry_delay`` would be measured on other
-    episodes than every other policy (sweeps and the pick-transient run then set their own
-    values, for all alike)."""
+    """What the benchmark sets for every policy: the task's own episodes — every section of
+    ``TASK_DEFINITION`` (length, plant, limits, disturbances, goal sampling, objects) at the
+    task's defaults — run to the full horizon (no early termination on success) and, on
+    ``PickPlace-v1``, with its own carry (the goal moves on at the grasp). A policy is run with
+    its training configuration merged under this, so without it one trained with domain
+    randomisation, another noise setting, shorter episodes, another start or goal distribution
+    or a ``carry_delay`` would be measured on other episodes than every other policy (sweeps
+    and the pick-transient run then set their own values, for all alike)."""
     import quadmanip
 
     defaults = json.loads(quadmanip.default_config_json(task, "setpoint"))
-    out: dict[str, Any] = {"randomization": defaults["randomization"], "noise": defaults["noise"]}
+    out: dict[str, Any] = {k: defaults[k] for k in TASK_DEFINITION}
     if task.startswith("Reach"):
-        out["reach"] = {"terminate_on_success": False}
+        out["reach"]["terminate_on_success"] = False
     if task.startswith("PickPlace"):
-        out["pick_place"] = {"terminate_on_success": False, "carry_delay": 0.0}
+        out["pick_place"].update(terminate_on_success=False, carry_delay=0.0)
     return out
 
 

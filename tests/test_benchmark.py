@@ -189,22 +189,26 @@ def test_every_policy_runs_the_same_held_out_episodes():
 
 
 def test_a_policys_training_disturbances_do_not_reach_the_benchmark():
-    # A policy trained with domain randomisation, another noise setting and a carry delay is
-    # benchmarked on the task's own episodes, those of every other policy.
+    # A policy trained with domain randomisation, another noise setting, shorter episodes,
+    # other objects and a carry delay is benchmarked on the task's own episodes, those of
+    # every other policy.
     from baselines.benchmark import full_horizon
 
     trained = {
         "randomization": {"motor_lag_probability": 0.5, "payload_kg": [0.0, 0.3]},
         "noise": {"enabled": True},
-        "pick_place": {"carry_delay": 2.0},
+        "pick_place": {"carry_delay": 2.0, "payload_kg": [0.3, 0.4], "reference_settle_time": 1.0},
+        "episode_seconds": 5.0,
+        "limits": {"max_tilt": 0.5},
     }
     policy = Policy("dob", "PickPlace-v1", trained)
-    mine = rollout(policy, 2, 3, {**full_horizon("PickPlace-v1"), "episode_seconds": 0.2})
-    ref = rollout(Policy("dob", "PickPlace-v1", {}), 2, 3, {**full_horizon("PickPlace-v1"), "episode_seconds": 0.2})
-    for key in ("randomization", "noise", "pick_place"):
+    mine = rollout(policy, 2, 3, full_horizon("PickPlace-v1"))
+    ref = rollout(Policy("dob", "PickPlace-v1", {}), 2, 3, full_horizon("PickPlace-v1"))
+    for key in ("randomization", "noise", "pick_place", "limits"):
         assert mine.config[key] == ref.config[key], key
     assert mine.config["randomization"]["motor_lag_probability"] == 0.0
     assert mine.config["noise"]["enabled"] is False and mine.config["pick_place"]["carry_delay"] == 0.0
+    assert mine.config["episode_seconds"] == 30.0 and mine.pos_err.shape == ref.pos_err.shape == (1500, 2)
     np.testing.assert_array_equal(mine.pos_err, ref.pos_err)
 
 
