@@ -685,6 +685,75 @@ fn the_residual_washout_passes_steps_and_fades_constant_corrections() {
     }
 }
 
+/// `actions.residual_heading_frame`: a held Ẍ correction moves the hovering body along its
+/// heading (turned by the yaw), by the same r/K_P as the world-frame correction moves it along
+/// X; a zero correction is the plain mode bit for bit; refused outside `residual` mode.
+#[test]
+fn a_heading_frame_residual_acts_along_the_heading() {
+    let mut plain = EnvConfig::new(TaskKind::Reach, ActionMode::Residual);
+    plain.reach.terminate_on_success = false;
+    plain.reach.start_at_goal = 1.0;
+    let mut cfg = plain.clone();
+    cfg.actions.residual_heading_frame = true;
+    let n = 6;
+    let (mut a, mut b) = (batch(plain.clone(), n, 7), batch(cfg.clone(), n, 7));
+    for _ in 0..20 {
+        a.step(&vec![0.0; 6 * n]).unwrap();
+        b.step(&vec![0.0; 6 * n]).unwrap();
+        assert_eq!(a.observations(), b.observations());
+    }
+    let kp = DobGains::tuned().kp_zeta[0];
+    let r = 0.5 * cfg.actions.residual_scale[0];
+    let mut act = vec![0.0f32; 6 * n];
+    for i in 0..n {
+        act[6 * i] = 0.5;
+    }
+    let shift = |cfg: &EnvConfig| {
+        let (mut with, mut without) = (batch(cfg.clone(), n, 7), batch(cfg.clone(), n, 7));
+        for _ in 0..500 {
+            with.step(&act).unwrap();
+            without.step(&vec![0.0; 6 * n]).unwrap();
+        }
+        (0..n)
+            .map(|i| {
+                let (p, q) = (
+                    with.env(i).unwrap().sim().state(),
+                    without.env(i).unwrap().sim().state(),
+                );
+                let d = p.pos_world() - q.pos_world();
+                (d.x, d.y, q.q_paper()[5])
+            })
+            .collect::<Vec<_>>()
+    };
+    let mut turned = 0;
+    for ((hx, hy, psi), (wx, wy, _)) in shift(&cfg).into_iter().zip(shift(&plain)) {
+        let (s, c) = psi.sin_cos();
+        let e = ((hx - r / kp * c).powi(2) + (hy - r / kp * s).powi(2)).sqrt();
+        assert!(
+            e < 0.1 * r / kp,
+            "heading frame, ψ {psi}: shift ({hx}, {hy}), r/K_P {}",
+            r / kp
+        );
+        let e = ((wx - r / kp).powi(2) + wy.powi(2)).sqrt();
+        assert!(
+            e < 0.1 * r / kp,
+            "world frame: shift ({wx}, {wy}), r/K_P {}",
+            r / kp
+        );
+        turned += usize::from(s.abs() > 0.3);
+    }
+    assert!(
+        turned >= 2,
+        "only {turned} of {n} goals with a yaw that shows the turn"
+    );
+    let ov = serde_json::json!({"actions": {"residual_heading_frame": true}});
+    let e = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Dob, &ov).unwrap_err();
+    assert!(
+        e.to_string().contains("actions.residual_heading_frame"),
+        "{e}"
+    );
+}
+
 /// `observation.dob_disturbance`: each entry is its formula over the DOB's own estimate (bit
 /// for bit, at every step), about zero for the nominal plant at rest, and a held unknown
 /// payload shows on Z and the joints. Refused where no DOB runs under the agent.

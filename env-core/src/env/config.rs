@@ -264,6 +264,13 @@ pub struct ActionScaling {
     /// `residual_scale` in [−1, 1], is observed last as `lp_res_*`. Default none.
     #[serde(default)]
     pub residual_washout: Option<f64>,
+    /// `residual` mode: the agent's `Ẍ, Ÿ` components are in the heading frame — along and
+    /// across the body's heading, in which the arm swings — and are turned by the measured yaw
+    /// ψ into the world's before they reach q̈_des (after the washout, whose state stays in the
+    /// agent's frame). A held object's pull on the body is then one pose-independent channel
+    /// instead of a yaw-dependent mix of two. Default off.
+    #[serde(default)]
+    pub residual_heading_frame: bool,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -291,6 +298,7 @@ impl Default for ActionScaling {
             motor_gravity_feedforward: false,
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
             residual_washout: None,
+            residual_heading_frame: false,
         }
     }
 }
@@ -770,6 +778,15 @@ impl EnvConfig {
                     ),
                 ));
             }
+        }
+        if self.actions.residual_heading_frame && self.action_mode != ActionMode::Residual {
+            return Err(Error::config(
+                "actions.residual_heading_frame",
+                format!(
+                    "turns the `residual` mode's correction; this env's action mode is `{}`",
+                    self.action_mode
+                ),
+            ));
         }
         if let Some(t) = self.actions.setpoint_move_time {
             if !(t.is_finite() && t >= 0.0) {

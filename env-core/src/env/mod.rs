@@ -755,6 +755,14 @@ impl Env {
                 *lp += alpha * (x - *lp);
             }
         }
+        if cfg.action_mode == ActionMode::Residual && cfg.actions.residual_heading_frame {
+            // Heading frame to world: turned by +ψ, the yaw of the agent's observation (that
+            // of `observation.heading_frame`).
+            let (s, c) = self.data.q_obs[5].sin_cos();
+            let [hx, hy] = [residual[0], residual[1]];
+            residual[0] = c * hx - s * hy;
+            residual[1] = s * hx + c * hy;
+        }
         // `residual` mode sets the reference's set point exactly as a `setpoint`-mode agent
         // acting with the reference action (clipped, in f32) would.
         let set_by = match cfg.action_mode {
