@@ -13,6 +13,16 @@ ROOT = Path(__file__).resolve().parents[1]
 SERVER = Path(os.environ.get("QUADMANIP_SERVER_BIN", ROOT / "target" / "release" / "quadmanip-server"))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_in_a_temporary_folder(tmp_path_factory):
+    """SB3's default logger makes a ``SB3-<date>`` folder in the system's temporary directory
+    for every model that learns without one; the tests' go to pytest's own temporary tree."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+    yield
+    mp.undo()
+
+
 class Server:
     def __init__(self, *args: str, addr: str = "127.0.0.1:0", env: dict | None = None) -> None:
         if not SERVER.exists():
