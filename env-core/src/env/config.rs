@@ -265,10 +265,11 @@ pub struct ActionScaling {
     #[serde(default)]
     pub residual_washout: Option<f64>,
     /// `residual` mode: the agent's `Ẍ, Ÿ` components are in the heading frame — along and
-    /// across the body's heading, in which the arm swings — and are turned by the measured yaw
-    /// ψ into the world's before they reach q̈_des (after the washout, whose state stays in the
-    /// agent's frame). A held object's pull on the body is then one pose-independent channel
-    /// instead of a yaw-dependent mix of two. Default off.
+    /// across the body's heading, the frame of `observation.heading_frame` — and are turned by
+    /// the observed yaw ψ into the world's before they reach q̈_des (after the washout, whose
+    /// state stays in the agent's frame). A held object pulls the body in a direction fixed to
+    /// the body and the arm's pose; in world coordinates that is a yaw-dependent mix of X and
+    /// Y. Default off.
     #[serde(default)]
     pub residual_heading_frame: bool,
 }
