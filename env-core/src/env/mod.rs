@@ -167,31 +167,8 @@ impl EnvShared {
         .collect();
         let mut obs_names: Vec<String> = OBS_BASE_NAMES.iter().map(|s| s.to_string()).collect();
         obs_names.extend(action_names.iter().map(|a| format!("prev_{a}")));
-        let fine = config.observation.fine_error_scale.is_some();
-        if fine {
-            obs_names.extend(FINE_ERROR_ENTRIES.iter().map(|(n, _)| format!("fine_{n}")));
-        }
-        if config.observation.heading_frame {
-            obs_names.extend(HEADING_ENTRIES.iter().map(|n| n.to_string()));
-            if fine {
-                obs_names.extend(FINE_HEADING_ENTRIES.iter().map(|n| n.to_string()));
-            }
-        }
-        if config.observation.error_integral.is_some() {
-            let heading = config.observation.heading_frame;
-            obs_names.extend(INTEGRAL_ENTRIES.iter().enumerate().map(|(k, (n, _))| {
-                match k {
-                    0 | 1 if heading => INTEGRAL_HEADING_NAMES[k],
-                    _ => n,
-                }
-                .to_string()
-            }));
-        }
-        if config.observation.dob_disturbance.is_some() {
-            obs_names.extend(DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()));
-        }
-        if config.actions.residual_washout.is_some() {
-            obs_names.extend(action_names.iter().take(6).map(|a| format!("lp_{a}")));
+        for section in spec::Section::of(&config) {
+            obs_names.extend(section.names(&action_names));
         }
         let (obs_low, obs_high) = observation_bounds(&config, act_dim);
         let dt = 1.0 / config.physics_hz;
@@ -758,10 +735,8 @@ impl Env {
         if cfg.action_mode == ActionMode::Residual && cfg.actions.residual_heading_frame {
             // Heading frame to world: turned by +ψ, the yaw of the agent's observation (that
             // of `observation.heading_frame`).
-            let (s, c) = self.data.q_obs[5].sin_cos();
-            let [hx, hy] = [residual[0], residual[1]];
-            residual[0] = c * hx - s * hy;
-            residual[1] = s * hx + c * hy;
+            [residual[0], residual[1]] =
+                spec::Heading::of(self.data.q_obs[5]).to_world([residual[0], residual[1]]);
         }
         // `residual` mode sets the reference's set point exactly as a `setpoint`-mode agent
         // acting with the reference action (clipped, in f32) would.
@@ -1113,46 +1088,36 @@ impl Env {
             goal_zeta: self.goal_zeta(),
         };
         spec::write_observation(&m, &self.data.prev_action[..sh.spec.act_dim], obs);
-        let fine = sh.config.observation.fine_error_scale;
         let mut end = OBS_BASE + sh.spec.act_dim;
-        if let Some(scale) = fine {
+        for section in spec::Section::of(&sh.config) {
+            let n = section.len();
             let (head, tail) = obs.split_at_mut(end);
-            spec::write_fine_errors(scale, head, tail);
-            end += FINE_ERROR_ENTRIES.len();
-        }
-        if sh.config.observation.heading_frame {
-            spec::write_heading(&m, fine, &mut obs[end..]);
-            end += HEADING_ENTRIES.len() + if fine.is_some() { 2 } else { 0 };
-        }
-        if let Some(int) = sh.config.observation.error_integral {
-            for ((dst, v), (_, length)) in obs[end..]
-                .iter_mut()
-                .zip(self.data.err_int)
-                .zip(INTEGRAL_ENTRIES)
-            {
-                let s = if length { int.scale[0] } else { int.scale[1] };
-                *dst = (v / s) as f32;
+            let out = &mut tail[..n];
+            match section {
+                spec::Section::Fine(scale) => spec::write_fine_errors(scale, head, out),
+                spec::Section::Heading(fine) => spec::write_heading(&m, fine, out),
+                spec::Section::Integral { int, .. } => {
+                    for ((dst, v), (_, length)) in
+                        out.iter_mut().zip(self.data.err_int).zip(INTEGRAL_ENTRIES)
+                    {
+                        let s = if length { int.scale[0] } else { int.scale[1] };
+                        *dst = (v / s) as f32;
+                    }
+                }
+                spec::Section::Disturbance(scale) => spec::write_dob_disturbance(
+                    &self.data.ctrl,
+                    &sh.model,
+                    &self.data.q_meas,
+                    scale,
+                    out,
+                ),
+                spec::Section::Washout(scale) => {
+                    for ((dst, lp), s) in out.iter_mut().zip(self.data.res_lp).zip(scale) {
+                        *dst = (lp / s) as f32;
+                    }
+                }
             }
-            end += INTEGRAL_ENTRIES.len();
-        }
-        if let Some(scale) = sh.config.observation.dob_disturbance {
-            spec::write_dob_disturbance(
-                &self.data.ctrl,
-                &sh.model,
-                &self.data.q_meas,
-                scale,
-                &mut obs[end..],
-            );
-            end += DISTURBANCE_ENTRIES.len();
-        }
-        if sh.config.actions.residual_washout.is_some() {
-            for ((dst, lp), s) in obs[end..]
-                .iter_mut()
-                .zip(self.data.res_lp)
-                .zip(sh.config.actions.residual_scale)
-            {
-                *dst = (lp / s) as f32;
-            }
+            end += n;
         }
     }
 

@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::config::ActionMode;
-use super::config::EnvConfig;
+use super::config::{EnvConfig, ErrorIntegral};
 use crate::control::Controller;
 use crate::control::dob::gravity_load_paper;
 use crate::kinematics::{Pose, ZETA_INDEX, wrap_angle, zeta_of};
@@ -372,15 +372,10 @@ pub const FINE_HEADING_ENTRIES: [&str; 2] = ["fine_h_dX_goal_q", "fine_h_dY_goal
 /// Writes the heading-frame entries from the measurement: [`HEADING_ENTRIES`], then with a
 /// fine scale [`FINE_HEADING_ENTRIES`].
 pub(super) fn write_heading(m: &Measured, fine: Option<[f64; 2]>, out: &mut [f32]) {
-    let (s, c) = m.q[5].sin_cos();
-    let ex = m.goal_zeta[0] - m.q[0];
-    let ey = m.goal_zeta[1] - m.q[1];
-    let h = [
-        c * ex + s * ey,
-        -s * ex + c * ey,
-        c * m.v[0] + s * m.v[1],
-        -s * m.v[0] + c * m.v[1],
-    ];
+    let heading = Heading::of(m.q[5]);
+    let [ex, ey] = heading.to_heading([m.goal_zeta[0] - m.q[0], m.goal_zeta[1] - m.q[1]]);
+    let [vx, vy] = heading.to_heading([m.v[0], m.v[1]]);
+    let h = [ex, ey, vx, vy];
     for (dst, v) in out.iter_mut().zip(h) {
         *dst = v as f32;
     }
@@ -455,35 +450,113 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             (lo as f32, hi as f32)
         })
         .unzip();
-    let o = &cfg.observation;
-    let fine = o.fine_error_scale.is_some();
-    let extra = act_dim + if fine { FINE_ERROR_ENTRIES.len() } else { 0 };
-    low.extend(std::iter::repeat_n(-1.0, extra));
-    high.extend(std::iter::repeat_n(1.0, extra));
-    if o.heading_frame {
-        // As `dX_goal_q` and `vX`.
-        let reach = REACH(&b) as f32;
-        let speed = SPEED(&b) as f32;
-        low.extend([-reach, -reach, -speed, -speed]);
-        high.extend([reach, reach, speed, speed]);
-        if fine {
-            low.extend([-1.0; 2]);
-            high.extend([1.0; 2]);
+    low.extend(std::iter::repeat_n(-1.0, act_dim));
+    high.extend(std::iter::repeat_n(1.0, act_dim));
+    for section in Section::of(cfg) {
+        let n = section.len();
+        if let Section::Heading(_) = section {
+            // As `dX_goal_q` and `vX`; the fine pair in [−1, 1].
+            let reach = REACH(&b) as f32;
+            let speed = SPEED(&b) as f32;
+            low.extend([-reach, -reach, -speed, -speed]);
+            high.extend([reach, reach, speed, speed]);
+            low.extend(std::iter::repeat_n(-1.0, n - 4));
+            high.extend(std::iter::repeat_n(1.0, n - 4));
+        } else {
+            // Every other section is squashed or scaled into [−1, 1].
+            low.extend(std::iter::repeat_n(-1.0, n));
+            high.extend(std::iter::repeat_n(1.0, n));
         }
     }
-    if o.error_integral.is_some() {
-        low.extend([-1.0; 6]);
-        high.extend([1.0; 6]);
-    }
-    if o.dob_disturbance.is_some() {
-        low.extend([-1.0; 6]);
-        high.extend([1.0; 6]);
-    }
-    if cfg.actions.residual_washout.is_some() {
-        low.extend([-1.0; 6]);
-        high.extend([1.0; 6]);
-    }
     (low, high)
+}
+
+/// The optional sections of the observation, after the previous action, each with the
+/// configuration it is written from. [`Section::of`] is the one place that says which a
+/// configuration has and in what order; the entries' names ([`Section::names`]), bounds
+/// ([`observation_bounds`]) and values (`Env::observe`) follow it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Section {
+    /// `observation.fine_error_scale`: [`FINE_ERROR_ENTRIES`] squashed by `tanh(e/s)`.
+    Fine([f64; 2]),
+    /// `observation.heading_frame`: [`HEADING_ENTRIES`], then with a fine scale
+    /// [`FINE_HEADING_ENTRIES`].
+    Heading(Option<[f64; 2]>),
+    /// `observation.error_integral`: [`INTEGRAL_ENTRIES`] (the first two
+    /// [`INTEGRAL_HEADING_NAMES`] with `heading`).
+    Integral {
+        /// The integral's bound and unit.
+        int: ErrorIntegral,
+        /// Whether the horizontal pair is in the heading frame.
+        heading: bool,
+    },
+    /// `observation.dob_disturbance`: [`DISTURBANCE_ENTRIES`].
+    Disturbance([f64; 2]),
+    /// `actions.residual_washout`: the washout's low-pass state of the six ζ corrections,
+    /// `lp_<action>` per unit of `residual_scale`.
+    Washout([f64; 6]),
+}
+
+impl Section {
+    /// The sections of `cfg`'s observation, in their order.
+    pub(super) fn of(cfg: &EnvConfig) -> impl Iterator<Item = Section> + use<> {
+        let o = &cfg.observation;
+        let fine = o.fine_error_scale;
+        [
+            fine.map(Section::Fine),
+            o.heading_frame.then_some(Section::Heading(fine)),
+            o.error_integral.map(|int| Section::Integral {
+                int,
+                heading: o.heading_frame,
+            }),
+            o.dob_disturbance.map(Section::Disturbance),
+            cfg.actions
+                .residual_washout
+                .map(|_| Section::Washout(cfg.actions.residual_scale)),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
+    /// The number of the section's entries.
+    pub(super) fn len(self) -> usize {
+        match self {
+            Section::Fine(_) => FINE_ERROR_ENTRIES.len(),
+            Section::Heading(fine) => {
+                HEADING_ENTRIES.len() + fine.map_or(0, |_| FINE_HEADING_ENTRIES.len())
+            }
+            Section::Integral { .. } => INTEGRAL_ENTRIES.len(),
+            Section::Disturbance(_) => DISTURBANCE_ENTRIES.len(),
+            Section::Washout(_) => 6,
+        }
+    }
+
+    /// The names of the section's entries (`action_names`: the env's actions, whose first six
+    /// the washout names).
+    pub(super) fn names(self, action_names: &[String]) -> Vec<String> {
+        let names: Vec<String> = match self {
+            Section::Fine(_) => FINE_ERROR_ENTRIES
+                .iter()
+                .map(|(n, _)| format!("fine_{n}"))
+                .collect(),
+            Section::Heading(_) => HEADING_ENTRIES
+                .iter()
+                .chain(&FINE_HEADING_ENTRIES)
+                .map(|n| n.to_string())
+                .collect(),
+            Section::Integral { heading, .. } => INTEGRAL_ENTRIES
+                .iter()
+                .enumerate()
+                .map(|(k, (n, _))| match k {
+                    0 | 1 if heading => INTEGRAL_HEADING_NAMES[k].to_string(),
+                    _ => n.to_string(),
+                })
+                .collect(),
+            Section::Disturbance(_) => DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()).collect(),
+            Section::Washout(_) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
+        };
+        names.into_iter().take(self.len()).collect()
+    }
 }
 
 /// The entries of `observation.error_integral`, in their order (after every other entry),
@@ -546,10 +619,69 @@ pub(super) fn zeta_goal_error(q: &[f64; 8], goal_zeta: &[f64; 6], heading: bool)
     }
     e[3] = wrap_angle(e[3]);
     if heading {
-        let (s, c) = q[5].sin_cos();
-        let (ex, ey) = (e[0], e[1]);
-        e[0] = c * ex + s * ey;
-        e[1] = -s * ex + c * ey;
+        [e[0], e[1]] = Heading::of(q[5]).to_heading([e[0], e[1]]);
     }
     e
+}
+
+/// The body's heading, the yaw ψ of ζ: a horizontal vector's turn from the world into the
+/// heading frame (by −ψ) and back (by +ψ), from one `sin_cos` of ψ — so that the
+/// observation's heading-frame entries, the error integral and `residual_heading_frame`'s
+/// corrections use one rotation and its exact inverse.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Heading {
+    sin: f64,
+    cos: f64,
+}
+
+impl Heading {
+    /// The heading of yaw `psi` (rad).
+    #[inline]
+    pub(super) fn of(psi: f64) -> Self {
+        let (sin, cos) = psi.sin_cos();
+        Self { sin, cos }
+    }
+
+    /// A world `[x, y]` in the heading frame: turned by −ψ.
+    #[inline]
+    pub(super) fn to_heading(self, [x, y]: [f64; 2]) -> [f64; 2] {
+        let Self { sin: s, cos: c } = self;
+        [c * x + s * y, -s * x + c * y]
+    }
+
+    /// A heading-frame `[x, y]` in the world: turned by +ψ.
+    #[inline]
+    pub(super) fn to_world(self, [x, y]: [f64; 2]) -> [f64; 2] {
+        let Self { sin: s, cos: c } = self;
+        [c * x - s * y, s * x + c * y]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Heading;
+
+    #[test]
+    fn the_heading_turns_are_inverse_and_point_along_the_heading() {
+        for k in -12..=12 {
+            let psi = 0.27 * f64::from(k);
+            let h = Heading::of(psi);
+            // The body's forward axis (cos ψ, sin ψ) is the heading frame's x.
+            let [fx, fy] = h.to_heading([psi.cos(), psi.sin()]);
+            assert!(
+                (fx - 1.0).abs() < 1e-15 && fy.abs() < 1e-15,
+                "ψ {psi}: {fx} {fy}"
+            );
+            let [wx, wy] = h.to_world([0.0, 1.0]);
+            assert!((wx + psi.sin()).abs() < 1e-15 && (wy - psi.cos()).abs() < 1e-15);
+            for v in [[0.3, -1.7], [-2.0, 0.5], [1e-3, 4e2]] {
+                let [x, y] = h.to_world(h.to_heading(v));
+                let n = v[0].hypot(v[1]);
+                assert!(
+                    (x - v[0]).abs() <= 4e-16 * n && (y - v[1]).abs() <= 4e-16 * n,
+                    "ψ {psi}: {v:?} -> {x} {y}"
+                );
+            }
+        }
+    }
 }
