@@ -204,6 +204,12 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--resume: no model.zip or checkpoint in {out}")
     elif (out / "model.zip").exists():
         raise UsageError(f"--out: {out} already holds a trained model (use --resume to continue it, or another --out)")
+    elif latest_model(out) is not None or (out / "learning_curve.csv").exists() or (out / "best").exists():
+        # A stopped run: a fresh one would append to its learning curve, measure its best point
+        # against the old run's and leave the old checkpoints for a later --resume to pick.
+        raise UsageError(
+            f"--out: {out} holds a stopped run's checkpoints or learning curve (use --resume to continue it, or another --out)"
+        )
 
     import torch
     from stable_baselines3 import PPO, SAC

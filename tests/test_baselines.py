@@ -206,6 +206,12 @@ def test_the_learning_curve_is_the_benchmarks_measure_on_held_out_episodes(tmp_p
     assert r.returncode == 0, r.stderr
     steps = [int(line.split(",")[0]) for line in (out / "learning_curve.csv").read_text().splitlines()[1:]]
     assert steps == [1024, 2048, 3072]
+    # A stopped run (its curve and best point, no final model) refuses a fresh run too, which
+    # would append to the old curve and rank its points against the old run's best.
+    (out / "model.zip").unlink()
+    r = cli("train", *args, "--timesteps", "1024", "--eval-every", "1024", "--eval-episodes", "4")
+    assert r.returncode == 2 and "holds a stopped run's checkpoints or learning curve" in r.stderr, r.stderr
+    assert len((out / "learning_curve.csv").read_text().splitlines()) == 4
     other = tmp_path / "none"
     r = cli("train", *args[:-1], str(other), "--timesteps", "512", "--eval-every", "0")
     assert r.returncode == 0, r.stderr
