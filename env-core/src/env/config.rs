@@ -242,7 +242,11 @@ pub struct ActionScaling {
     /// saturates. The arm's links need ~0.2 and ~0.07 N·m against gravity, so at the default a
     /// policy's action noise and resolution are 10–20× coarser on the joints than the holding
     /// torques they must set: the learner's joint chatter, not its body's, made most of a
-    /// motor-level policy's steady end-effector error (experiments of 2026-12-16).
+    /// motor-level policy's steady end-effector error (experiments of 2026-12-16). Joint 1
+    /// turns about body x, so its torque reacts on the body's roll: with `motor_wrench_scale`,
+    /// an `s_1` above the roll entry lets a policy swing the arm harder than the rotors can
+    /// hold the roll (the early tilts of the experiments of 2026-12-17, gone with `s_1` = 0.2
+    /// under a roll range of 0.3 N·m).
     pub motor_joint_scale: Option<[f64; 2]>,
     /// `motor` mode with `motor_wrench_scale`: a zero action is the nominal plant's static
     /// hold at the measured pose instead of the level hover of its weight — the collective
