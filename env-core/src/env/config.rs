@@ -245,8 +245,8 @@ pub struct ActionScaling {
     /// motor-level policy's steady end-effector error (experiments of 2026-12-16). Joint 1
     /// turns about body x, so its torque reacts on the body's roll: with `motor_wrench_scale`,
     /// an `s_1` above the roll entry lets a policy swing the arm harder than the rotors can
-    /// hold the roll (the early tilts of the experiments of 2026-12-17, gone with `s_1` = 0.2
-    /// under a roll range of 0.3 N·m).
+    /// hold the roll (one cause of the early tilts of the experiments of 2026-12-17: with
+    /// `s_1` = 0.2 under a roll range of 0.3 N·m one of two seeds no longer tilts).
     pub motor_joint_scale: Option<[f64; 2]>,
     /// `motor` mode with `motor_wrench_scale`: a zero action is the nominal plant's static
     /// hold at the measured pose instead of the level hover of its weight — the collective
