@@ -8,19 +8,8 @@ from pathlib import Path
 
 import pytest
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 SERVER = Path(os.environ.get("QUADMANIP_SERVER_BIN", ROOT / "target" / "release" / "quadmanip-server"))
-
-
-@pytest.fixture(autouse=True, scope="session")
-def _sb3_logs_in_a_temporary_folder(tmp_path_factory):
-    """SB3's default logger makes a ``SB3-<date>`` folder in the system's temporary directory
-    for every model that learns without one; the tests' go to pytest's own temporary tree."""
-    mp = pytest.MonkeyPatch()
-    mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
-    yield
-    mp.undo()
 
 
 class Server:
