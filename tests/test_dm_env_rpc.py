@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from dm_env_rpc.v1 import compliance, dm_env_adaptor, dm_env_rpc_pb2, error, tensor_utils
 from dm_env_rpc.v1 import connection as dm_connection
+from server_process import Server
 
 import quadmanip  # noqa: F401  (registers the ids)
-from conftest import Server
 
 TASK = "Reach-v1"
 

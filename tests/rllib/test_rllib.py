@@ -14,8 +14,9 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from server_process import Server  # noqa: E402
+
 from baselines import rllib_train  # noqa: E402
-from conftest import Server  # noqa: E402
 
 SMALL = [
     "--env-runners",
