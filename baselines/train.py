@@ -176,6 +176,7 @@ def run(args: argparse.Namespace) -> int:
     stagger = hp.pop("stagger", None)
     norm_reward = bool(hp.pop("norm_reward", True))
     passthrough = hp.pop("normalize_passthrough", [])
+    critic_only = hp.pop("critic_only", [])
     env_cfg = {**hp.pop("env", {}), **cli_env}
     if env_cfg.get("seed_stream", "train") != "train":
         raise UsageError(
@@ -270,6 +271,17 @@ def run(args: argparse.Namespace) -> int:
     elif passthrough:
         raise UsageError("--hyperparams: normalize_passthrough needs normalize = true")
 
+    critic_index: list[int] = []
+    if critic_only:
+        if args.algo != "ppo":
+            raise UsageError("--hyperparams: `critic_only` (an asymmetric actor-critic) is implemented for ppo only")
+        from .normalize import passthrough_index
+
+        try:
+            critic_index = passthrough_index(list(venv.unwrapped._spec["obs_names"]), critic_only)
+        except ValueError as e:
+            raise UsageError(f"--hyperparams: critic_only: {e}") from None
+
     out.mkdir(parents=True, exist_ok=True)
     spec = venv.unwrapped._spec
     config = {
@@ -282,6 +294,7 @@ def run(args: argparse.Namespace) -> int:
         "variant": args.variant,
         "normalize": normalize,
         "normalize_passthrough": passthrough,
+        "critic_only": critic_only,
         "stagger": stagger,
         "remote": args.remote,
         "env_config": env_cfg,
@@ -305,9 +318,15 @@ def run(args: argparse.Namespace) -> int:
         kwargs = {k: schedule(k, v) if k in SCHEDULED else v for k, v in hp.items()}
         if kickstart is not None:
             kwargs.update({f"kickstart_{k}": v for k, v in kickstart.items()})
+        policy: Any = "MlpPolicy"
+        if critic_index:
+            from .asymmetric import AsymmetricActorCriticPolicy
+
+            policy = AsymmetricActorCriticPolicy
+            kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "critic_only": critic_index}
         try:
             model = algo_cls(
-                "MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs
+                policy, venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"), verbose=0, **kwargs
             )
         except ValueError as e:
             raise UsageError(f"--hyperparams: {e}") from None

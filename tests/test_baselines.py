@@ -298,9 +298,14 @@ def test_hyperparameter_tables_merge_default_task_and_mode(tmp_path):
         ("[ppo.default]\nkickstart = { coef = -1.0 }\n", "kickstart_coef and kickstart_final must be finite and >= 0"),
         ("[ppo.default]\nkickstart = { coef = 1.0, anneal = 2.0 }\n", "kickstart_anneal must be in (0, 1]"),
         ("[sac.default]\nkickstart = { coef = 1.0 }\n", "implemented for ppo only"),
+        ('[ppo.default]\ncritic_only = ["priv_*"]\n', "critic_only: 'priv_*' matches no observation entry"),
+        (
+            '[sac.default]\ncritic_only = ["priv_*"]\nenv = { observation = { privileged = true } }\n',
+            "`critic_only` (an asymmetric actor-critic) is implemented for ppo only",
+        ),
     ],
 )
-def test_a_bad_kickstart_table_is_named(tmp_path, table, needle):
+def test_a_bad_kickstart_or_critic_table_is_named(tmp_path, table, needle):
     f = tmp_path / "hp.toml"
     f.write_text(table)
     algo = "sac" if table.startswith("[sac") else "ppo"

@@ -823,3 +823,98 @@ fn the_dob_disturbance_entries_show_an_unseen_payload() {
         );
     }
 }
+
+/// `observation.privileged`: 31 entries appended after everything else, which change nothing
+/// before them (bit for bit); each is its formula over the simulator's truth — the rotors'
+/// actual thrusts, the held mass, the episode's plant, delays, force and air. On a randomised
+/// plant and on the nominal one, whose reference grasps its object within the 12 s.
+#[test]
+fn privileged_entries_are_the_simulators_truth() {
+    use quadmanip_core::env::PRIVILEGED_ENTRIES;
+    let sq = |x: f64, s: f64| (x / s).tanh() as f32;
+    let nominal = EnvConfig::new(TaskKind::PickPlace, ActionMode::Setpoint);
+    let mut random = nominal.clone();
+    random.randomization.mass_scale = [1.1, 1.1];
+    random.randomization.motor_lag_probability = 1.0;
+    random.randomization.motor_time_constant = [0.01, 0.01];
+    random.randomization.latency_steps = [1, 1];
+    random.randomization.input_delay_s = [0.01, 0.01];
+    random.randomization.wind_force = [0.2, 0.2];
+    random.randomization.wind_speed = [1.0, 1.0];
+    for (plain, randomised) in [(nominal, false), (random, true)] {
+        let mut cfg = plain.clone();
+        cfg.observation.privileged = true;
+        let (mut a, mut b) = (batch(plain, 2, 5), batch(cfg, 2, 5));
+        let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+        assert_eq!(db, da + 31);
+        assert_eq!(b.spec().obs_names[da..], PRIVILEGED_ENTRIES);
+        assert!(b.spec().obs_low[da..].iter().all(|v| *v == -1.0));
+        assert!(b.spec().obs_high[da..].iter().all(|v| *v == 1.0));
+        let mut held = 0;
+        for _ in 0..600 {
+            let act = a.reference_actions().to_vec();
+            a.step(&act).unwrap();
+            b.step(&act).unwrap();
+            for i in 0..2 {
+                let (oa, ob) = (
+                    &a.observations()[i * da..(i + 1) * da],
+                    &b.observations()[i * db..(i + 1) * db],
+                );
+                assert_eq!(oa, &ob[..da]);
+                let p = &ob[da..];
+                let env = b.env(i).unwrap();
+                held += usize::from(env.payload_held());
+                let sim = env.sim();
+                let fmax = sim.model().config.rotors.thrust_max;
+                for (k, f) in sim.rotor_thrust().iter().enumerate() {
+                    assert_eq!(p[16 + k], (2.0 * f / fmax - 1.0) as f32);
+                }
+                assert_eq!(p[20], sq(sim.payload(), 0.2));
+                assert_eq!(p[22], 0.0);
+                if !randomised {
+                    assert_eq!(p[21..], [0.0; 10]);
+                    continue;
+                }
+                assert!((p[21] - sq(0.1, 0.2)).abs() < 1e-6, "{}", p[21]);
+                assert_eq!(p[23], sq(0.01, 0.02));
+                assert!((p[24] - sq(0.02 + 0.01, 0.05)).abs() < 1e-6, "{}", p[24]);
+                let back = |v: f32, s: f64| f64::from(v).atanh() * s;
+                let force = back(p[25], 1.0).hypot(back(p[26], 1.0));
+                let air = back(p[28], 5.0).hypot(back(p[29], 5.0));
+                assert!((force - 0.2).abs() < 1e-5 && p[27] == 0.0, "{force}");
+                assert!((air - 1.0).abs() < 1e-4 && p[30] == 0.0, "{air}");
+            }
+        }
+        assert!(randomised || held > 0, "no env grasped its object in 12 s");
+    }
+}
+
+/// The state offsets: without noise at rest at the goal they are about zero; with 3× the
+/// paper's noise they show it (the least-squares fit of 20 samples leaves ~0.4 of its std).
+#[test]
+fn privileged_state_offsets_show_the_measurement_error() {
+    let rms_of = |noise: bool| -> f64 {
+        let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Setpoint);
+        cfg.reach.terminate_on_success = false;
+        cfg.observation.privileged = true;
+        cfg.noise.enabled = noise;
+        cfg.noise.std = 0.015;
+        cfg.noise.mean = 0.0;
+        let mut b = batch(cfg, 1, 2);
+        let d = b.spec().obs_dim - 31;
+        let mut sum = 0.0;
+        for k in 0..500 {
+            let act = b.reference_actions().to_vec();
+            b.step(&act).unwrap();
+            if k >= 400 {
+                let p = &b.observations()[d..];
+                sum += p[..3].iter().map(|v| f64::from(*v).powi(2)).sum::<f64>() / 3.0;
+            }
+        }
+        (sum / 100.0).sqrt()
+    };
+    let (quiet, noisy) = (rms_of(false), rms_of(true));
+    assert!(quiet < 0.01, "{quiet}");
+    // tanh(0.4 · 15 mm / 20 mm) ≈ 0.29.
+    assert!((0.1..0.6).contains(&noisy), "{noisy}");
+}

@@ -308,6 +308,29 @@ impl State {
         let t = self.theta();
         [p.x, p.y, p.z, e[0], e[1], e[2], t[0], t[1]]
     }
+    /// Rates of the paper coordinates `q̇ = [Ẋ, Ẏ, Ż, φ̇, θ̇, ψ̇, θ̇1, θ̇2]`: the world velocity,
+    /// the Z-Y-X Euler rates from the body rates by the inverse of `ω_b = E(φ, θ)·η̇`
+    /// (`ψ̇ = (sin φ·ω_y + cos φ·ω_z)/cos θ`, `θ̇ = cos φ·ω_y − sin φ·ω_z`, `φ̇ = ω_x + sin θ·ψ̇`;
+    /// singular at θ = ±π/2, beyond every tilt limit), the joint rates.
+    pub fn qdot_paper(&self) -> [f64; 8] {
+        let v = self.vel_world();
+        let w = self.omega_body();
+        let e = euler_zyx(&self.rot_world_body());
+        let (sp, cp) = e[0].sin_cos();
+        let (st, ct) = e[1].sin_cos();
+        let dpsi = (sp * w.y + cp * w.z) / ct;
+        let td = self.theta_dot();
+        [
+            v.x,
+            v.y,
+            v.z,
+            w.x + st * dpsi,
+            cp * w.y - sp * w.z,
+            dpsi,
+            td[0],
+            td[1],
+        ]
+    }
     /// Generalised velocity ν = `[v_b, ω_b, θ̇1, θ̇2]`.
     #[inline]
     pub fn nu(&self) -> GenVec {
@@ -510,6 +533,28 @@ mod tests {
             let slow = Transform::from_pose(fixed * rot_z(a), p);
             assert!((fast.rot - slow.rot).abs().max() < 1e-15, "{a}");
             assert_eq!(fast.pos, slow.pos);
+        }
+    }
+
+    /// `qdot_paper` inverts `ν = J(q)·q̇` (the paper velocity Jacobian of eq. 14's
+    /// coordinates), over tilted, turning states.
+    #[test]
+    fn paper_rates_are_the_inverse_of_the_velocity_jacobian() {
+        for k in 0..20 {
+            let f = |i: usize| ((i + 7 * k) as f64 * 0.61).sin();
+            let quat = UnitQuaternion::from_euler_angles(0.9 * f(0), 0.9 * f(1), 3.0 * f(2));
+            let x = State::new(
+                Vector3::new(f(3), f(4), 1.0 + f(5)),
+                quat,
+                Vector2::new(1.5 + f(6), f(7)),
+                Vector3::new(2.0 * f(8), -f(9), f(10)),
+                Vector3::new(3.0 * f(11), 2.0 * f(12), -f(13)),
+                Vector2::new(f(14), -2.0 * f(15)),
+            );
+            let qd = x.qdot_paper();
+            let nu = crate::dynamics::crba::paper_velocity_jacobian(&x.q_paper())
+                * super::GenVec::from(qd);
+            assert!((nu - x.nu()).abs().max() < 1e-12, "{k}: {nu} vs {}", x.nu());
         }
     }
 

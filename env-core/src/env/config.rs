@@ -442,6 +442,14 @@ pub struct ObservationConfig {
     /// `residual` mode only. Default none.
     #[serde(default)]
     pub dob_disturbance: Option<[f64; 2]>,
+    /// Appends, last, what the agent cannot observe and a critic may be given (asymmetric
+    /// actor-critic; [`PRIVILEGED_ENTRIES`](super::PRIVILEGED_ENTRIES), named `priv_*`): the
+    /// true state's offset from the observed one, the rotors' actual thrusts, the payload
+    /// held, the episode's plant (mass and inertia scale, rotor lag), the action and input
+    /// delays, the external force and the air's velocity, each squashed into `[−1, 1]`. An
+    /// actor must not read them (`critic_only` in `baselines.train`). Default off.
+    #[serde(default)]
+    pub privileged: bool,
 }
 
 /// `observation.error_integral`: the time integral of the six measured ζ-space goal errors

@@ -65,6 +65,7 @@ pub use reward::{N_REWARD_TERMS, REWARD_TERMS, RewardTerms};
 pub use spec::{
     DISTURBANCE_ENTRIES, EnvSpec, FINE_ERROR_ENTRIES, FINE_HEADING_ENTRIES, HEADING_ENTRIES,
     INTEGRAL_ENTRIES, INTEGRAL_HEADING_NAMES, OBS_BASE, OBS_BASE_NAMES, OBS_LAYOUT, ObsEntry,
+    PRIVILEGED_ENTRIES,
 };
 pub use stats::EpisodeStats;
 pub use termination::Termination;
@@ -1116,8 +1117,37 @@ impl Env {
                         *dst = (lp / s) as f32;
                     }
                 }
+                spec::Section::Privileged => self.privileged().write(out),
             }
             end += n;
+        }
+    }
+
+    /// What `observation.privileged` shows: the simulator's truth beside the observation.
+    fn privileged(&self) -> spec::Privileged {
+        let (d, sh) = (&self.data, &self.shared);
+        let (plant, nominal) = (&d.model.config, &sh.model.config);
+        let x = d.sim.state();
+        let force = d.wind + d.gust;
+        let air = d.wind_mean + d.wind_gust;
+        spec::Privileged {
+            q: x.q_paper(),
+            qdot: x.qdot_paper(),
+            q_obs: d.q_obs,
+            v_obs: d.v_obs,
+            thrust: d.sim.rotor_thrust(),
+            thrust_max: plant.rotors.thrust_max,
+            payload: d.sim.payload(),
+            mass_ratio: plant.total_mass() / nominal.total_mass(),
+            inertia_ratio: plant.body.inertia[0][0] / nominal.body.inertia[0][0],
+            motor_lag: if plant.rotors.motor_lag {
+                plant.rotors.motor_time_constant
+            } else {
+                0.0
+            },
+            delay: d.latency as f64 * sh.spec.control_dt + d.delay.len() as f64 * sh.dt,
+            force: force.into(),
+            air: air.into(),
         }
     }
 

@@ -495,6 +495,8 @@ pub(super) enum Section {
     /// `actions.residual_washout`: the washout's low-pass state of the six ζ corrections,
     /// `lp_<action>` per unit of `residual_scale`.
     Washout([f64; 6]),
+    /// `observation.privileged`: [`PRIVILEGED_ENTRIES`].
+    Privileged,
 }
 
 impl Section {
@@ -513,6 +515,7 @@ impl Section {
             cfg.actions
                 .residual_washout
                 .map(|_| Section::Washout(cfg.actions.residual_scale)),
+            o.privileged.then_some(Section::Privileged),
         ]
         .into_iter()
         .flatten()
@@ -528,6 +531,7 @@ impl Section {
             Section::Integral { .. } => INTEGRAL_ENTRIES.len(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.len(),
             Section::Washout(_) => 6,
+            Section::Privileged => PRIVILEGED_ENTRIES.len(),
         }
     }
 
@@ -554,6 +558,7 @@ impl Section {
                 .collect(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()).collect(),
             Section::Washout(_) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
+            Section::Privileged => PRIVILEGED_ENTRIES.iter().map(|n| n.to_string()).collect(),
         };
         names.into_iter().take(self.len()).collect()
     }
@@ -580,6 +585,100 @@ pub const DISTURBANCE_ENTRIES: [&str; 6] = [
     "dis_theta1",
     "dis_theta2",
 ];
+
+/// The entries of `observation.privileged`, in their order (last of all). Each is squashed
+/// into `[−1, 1]` by `tanh(x/s)` with the unit `s` of [`Privileged::write`], except the
+/// rotors' (`2·F/F_max − 1`).
+pub const PRIVILEGED_ENTRIES: [&str; 31] = [
+    "priv_dX",
+    "priv_dY",
+    "priv_dZ",
+    "priv_dphi",
+    "priv_dtheta",
+    "priv_dpsi",
+    "priv_dtheta1",
+    "priv_dtheta2",
+    "priv_dvX",
+    "priv_dvY",
+    "priv_dvZ",
+    "priv_dvphi",
+    "priv_dvtheta",
+    "priv_dvpsi",
+    "priv_dvtheta1",
+    "priv_dvtheta2",
+    "priv_rotor1",
+    "priv_rotor2",
+    "priv_rotor3",
+    "priv_rotor4",
+    "priv_payload",
+    "priv_mass",
+    "priv_inertia",
+    "priv_motor_lag",
+    "priv_delay",
+    "priv_force_X",
+    "priv_force_Y",
+    "priv_force_Z",
+    "priv_air_X",
+    "priv_air_Y",
+    "priv_air_Z",
+];
+
+/// What `observation.privileged` is written from: the simulator's truth beside what the
+/// agent observed.
+pub(super) struct Privileged {
+    /// True paper coordinates and their rates.
+    pub q: [f64; 8],
+    pub qdot: [f64; 8],
+    /// The observed ones (`q_obs`, `v_obs`).
+    pub q_obs: [f64; 8],
+    pub v_obs: [f64; 8],
+    /// Actual rotor thrusts (N) and their upper limit.
+    pub thrust: [f64; 4],
+    pub thrust_max: f64,
+    /// Mass held at the end-effector (kg: the task's object and any unknown payload).
+    pub payload: f64,
+    /// The episode's plant against the nominal one: total mass and body inertia ratios.
+    pub mass_ratio: f64,
+    pub inertia_ratio: f64,
+    /// The rotors' lag time constant (s; 0 without lag).
+    pub motor_lag: f64,
+    /// Action latency plus input delay (s).
+    pub delay: f64,
+    /// External force on the body without the drag (N, world) and the air's velocity (m/s,
+    /// world).
+    pub force: [f64; 3],
+    pub air: [f64; 3],
+}
+
+impl Privileged {
+    /// Units: 2 cm / 0.02 rad on the state's offsets, 0.2 m/s / 0.2 rad/s on the rates',
+    /// 0.2 kg on the payload, ±20 % on the plant's ratios, 20 ms on the lag, 50 ms on the
+    /// delays, 1 N on the force, 5 m/s on the air.
+    pub(super) fn write(&self, out: &mut [f32]) {
+        let sq = |x: f64, s: f64| (x / s).tanh() as f32;
+        for k in 0..8 {
+            let d = if k == 5 {
+                wrap_angle(self.q[k] - self.q_obs[k])
+            } else {
+                self.q[k] - self.q_obs[k]
+            };
+            out[k] = sq(d, 0.02);
+            out[8 + k] = sq(self.qdot[k] - self.v_obs[k], 0.2);
+        }
+        for (dst, f) in out[16..20].iter_mut().zip(self.thrust) {
+            *dst = (2.0 * f / self.thrust_max - 1.0) as f32;
+        }
+        out[20] = sq(self.payload, 0.2);
+        out[21] = sq(self.mass_ratio - 1.0, 0.2);
+        out[22] = sq(self.inertia_ratio - 1.0, 0.2);
+        out[23] = sq(self.motor_lag, 0.02);
+        out[24] = sq(self.delay, 0.05);
+        for k in 0..3 {
+            out[25 + k] = sq(self.force[k], 1.0);
+            out[28 + k] = sq(self.air[k], 5.0);
+        }
+    }
+}
 
 /// Writes `observation.dob_disturbance`'s entries: per ζ channel `k`,
 /// `tanh((τ̂_dis,k − G_k(q_meas)) / (M_n,k · s))` with the DOB's estimate `τ̂_dis`, the nominal
