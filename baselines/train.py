@@ -12,6 +12,16 @@ run in ``--out`` from its latest model or checkpoint up to ``--timesteps`` in to
 ``learning_curve.csv`` and ``learning_curve.png`` hold the policy's held-out success and
 steady-state error every ``--eval-every`` env steps (``baselines/curve.py``).
 
+A recipe's ``curriculum`` (a list of ``{at = STEPS, env = {...}}`` tables) changes the training
+env during the run: at ``at`` env steps the env is rebuilt with the configuration so far and
+``env`` merged in (nested tables recursively), keeping the observation-normalisation
+statistics, the model and its optimiser. Each stage trains as if the run had stopped at the
+next stage's ``at`` and been resumed (``--resume --timesteps``) with that configuration: a
+``lin_X`` schedule reaches 0 at the end of a stage and the next stage starts it again at the
+fraction of the whole run still to go. ``config.json`` records every stage's configuration
+(``env_config`` is the last one, the policy's); ``train_summary.json`` what each stage ran
+on, as the env reported it.
+
 ``[ppo.default]`` of ``hyperparams.toml`` is plain SB3 PPO from scratch with the env's bounded
 ``precision`` reward; ``--variant imitation`` on ``Reach-v1`` in ``dob`` mode is the recipe of
 ``models/reach-dob``: a DAgger warm start (``bc.py``), a critic warm-up, then PPO with the
@@ -25,6 +35,7 @@ import argparse
 import json
 import math
 import os
+import pickle
 import re
 import sys
 import time
@@ -135,6 +146,34 @@ def schedule(name: str, value: Any) -> Any:
     return lambda progress_remaining: start * progress_remaining
 
 
+def parse_curriculum(raw: Any, timesteps: int) -> list[dict[str, Any]]:
+    """The recipe's ``curriculum`` as ``[{"at": int, "env": dict}]``, checked: each stage a
+    table of ``at`` (env steps, increasing, inside the run) and ``env`` (an env-configuration
+    table)."""
+    if not isinstance(raw, list):
+        raise UsageError(f"--hyperparams: `curriculum` must be a list of {{at, env}} tables, got {raw!r}")
+    stages: list[dict[str, Any]] = []
+    last = 0
+    for i, st in enumerate(raw):
+        where = f"--hyperparams: curriculum[{i}]"
+        if not isinstance(st, dict) or set(st) != {"at", "env"}:
+            got = sorted(st) if isinstance(st, dict) else repr(st)
+            raise UsageError(f"{where}: expected a table with the keys at, env; got {got}")
+        at, env = st["at"], st["env"]
+        if isinstance(at, bool) or not isinstance(at, int) or not last < at < timesteps:
+            raise UsageError(
+                f"{where}: `at` must be an integer step count after the previous stage's ({last}) "
+                f"and before the run's end ({timesteps}), got {at!r}"
+            )
+        if not isinstance(env, dict):
+            raise UsageError(f"{where}: `env` must be a table of env settings, got {env!r}")
+        if env.get("seed_stream", "train") != "train":
+            raise UsageError(f"{where}: seed_stream: training draws from the 'train' stream")
+        stages.append({"at": at, "env": env})
+        last = at
+    return stages
+
+
 def make_env(
     args: argparse.Namespace, task: str, mode: str, num_envs: int, env_cfg: dict[str, Any], stagger: str | None
 ):
@@ -187,6 +226,13 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--num-envs: must be >= 1, got {num_envs}")
     if timesteps < 1:
         raise UsageError(f"--timesteps: must be >= 1, got {timesteps}")
+    curriculum = parse_curriculum(hp.pop("curriculum", []), timesteps)
+    from .policies import deep_merge
+
+    # stage_cfgs[k]: the env configuration of stage k (0: before the first `at`).
+    stage_cfgs = [env_cfg]
+    for st in curriculum:
+        stage_cfgs.append(deep_merge(stage_cfgs[-1], st["env"]))
     if args.checkpoint_every < 1:
         raise UsageError(f"--checkpoint-every: must be >= 1, got {args.checkpoint_every}")
     if args.eval_every < 0:
@@ -238,23 +284,39 @@ def run(args: argparse.Namespace) -> int:
         algo_cls = KickstartPPO
     import quadmanip
 
-    try:
-        venv = VecMonitor(make_env(args, task, mode, num_envs, env_cfg, stagger))
-    except quadmanip.QuadmanipError as e:
-        where = f"--remote {args.remote}" if args.remote else "--set / hyperparams `env`"
-        raise UsageError(f"{where}: {e}") from None
-    if shaping:
-        from .shaping import PrecisionBonus
-
-        max_steps = int(venv.unwrapped._spec["max_steps"])
+    def stage_env(stage: int) -> Any:
+        """The bare env of curriculum ``stage`` (0: before the first ``at``)."""
         try:
-            venv = PrecisionBonus(venv, max_steps=max_steps, **shaping)
-        except (TypeError, ValueError) as e:
-            raise UsageError(f"--hyperparams: bad `shaping` table: {e}") from None
-    if normalize:
-        if resume_from is not None and resume_from[1] is not None:
-            venv = VecNormalize.load(str(resume_from[1]), venv)
-            venv.training = True
+            return make_env(args, task, mode, num_envs, stage_cfgs[stage], stagger)
+        except quadmanip.QuadmanipError as e:
+            where = f"--remote {args.remote}" if args.remote else "--set / hyperparams `env`"
+            if stage > 0:
+                where = f"--hyperparams: curriculum[{stage - 1}] (at {curriculum[stage - 1]['at']})"
+            raise UsageError(f"{where}: {e}") from None
+
+    def build(stage: int, norm_from: Path | bytes | None, norm_training: bool = True) -> Any:
+        """The training env of ``stage`` under its wrappers; the normalisation statistics
+        from a saved run (a path), a previous stage (its pickle) or new (None)."""
+        venv = VecMonitor(stage_env(stage))
+        if shaping:
+            from .shaping import PrecisionBonus
+
+            max_steps = int(venv.unwrapped._spec["max_steps"])
+            try:
+                venv = PrecisionBonus(venv, max_steps=max_steps, **shaping)
+            except (TypeError, ValueError) as e:
+                raise UsageError(f"--hyperparams: bad `shaping` table: {e}") from None
+        if not normalize:
+            if passthrough:
+                raise UsageError("--hyperparams: normalize_passthrough needs normalize = true")
+            return venv
+        if isinstance(norm_from, Path):
+            venv = VecNormalize.load(str(norm_from), venv)
+        elif isinstance(norm_from, bytes):
+            # VecNormalize pickles without its env (as `save` does): the statistics go on.
+            norm = pickle.loads(norm_from)
+            norm.set_venv(venv)
+            venv = norm
         else:
             from .normalize import PassthroughVecNormalize, passthrough_index
 
@@ -268,8 +330,26 @@ def run(args: argparse.Namespace) -> int:
             )
             if raw:
                 venv.passthrough = raw
-    elif passthrough:
-        raise UsageError("--hyperparams: normalize_passthrough needs normalize = true")
+        venv.training = norm_training
+        return venv
+
+    venv = build(0, resume_from[1] if resume_from is not None else None)
+    # Every stage's env is built once now: a bad setting or an env whose observations or
+    # actions differ from the first stage's is an error before training, not hours into it.
+    for k in range(1, len(stage_cfgs)):
+        probe = stage_env(k)
+        same = (
+            probe.observation_space == venv.observation_space
+            and probe.action_space == venv.action_space
+            and probe._spec["obs_names"] == venv.unwrapped._spec["obs_names"]
+        )
+        probe.close()
+        if not same:
+            raise UsageError(
+                f"--hyperparams: curriculum[{k - 1}] (at {curriculum[k - 1]['at']}): the env's observations "
+                "or actions differ from the first stage's (a stage may change the plant, the disturbances, "
+                "the reward or the episodes, not what the policy sees or does)"
+            )
 
     critic_index: list[int] = []
     if critic_only:
@@ -297,7 +377,13 @@ def run(args: argparse.Namespace) -> int:
         "critic_only": critic_only,
         "stagger": stagger,
         "remote": args.remote,
-        "env_config": env_cfg,
+        # The policy's configuration: the last stage's (the first's is `curriculum[0]`).
+        "env_config": stage_cfgs[-1],
+        "curriculum": [
+            {"at": 0 if k == 0 else curriculum[k - 1]["at"], "env_config": c} for k, c in enumerate(stage_cfgs)
+        ]
+        if curriculum
+        else [],
         "hyperparams": hp,
         "shaping": shaping,
         "bc": bc,
@@ -379,7 +465,7 @@ def run(args: argparse.Namespace) -> int:
             out,
             task,
             mode,
-            env_cfg,
+            stage_cfgs[-1],
             args.eval_every,
             args.eval_episodes,
             args.eval_seed,
@@ -398,16 +484,51 @@ def run(args: argparse.Namespace) -> int:
             *([curve] if curve is not None else []),
         ]
     )
-    remaining = max(0, timesteps - model.num_timesteps)
-    if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=callbacks,
-            progress_bar=not args.no_progress,
-            # A warm start counts its steps, so PPO continues from there.
-            reset_num_timesteps=resume_from is None and bc_summary is None,
-            tb_log_name=f"{args.algo}",
+
+    def effective_config(env: Any) -> dict[str, Any] | None:
+        native = getattr(env.unwrapped, "_native", None)  # None over --remote
+        return json.loads(native.config_json()) if native is not None else None
+
+    # The run's stages from the one its model is in: [at, end) env steps each.
+    ends = [st["at"] for st in curriculum] + [timesteps]
+    stage = sum(st["at"] <= model.num_timesteps for st in curriculum)
+    stages_run: list[dict[str, Any]] = []
+    for k in range(stage, len(ends)):
+        if k > stage or (k > 0 and resume_from is not None):
+            # The next stage's env (or a resumed run's, built as the first stage's to load
+            # the model into): the statistics and the model go on, the episodes start anew.
+            norm = pickle.dumps(venv) if normalize else None
+            norm_training = bool(venv.training) if normalize else True
+            venv.close()
+            venv = build(k, norm, norm_training)
+            model.set_env(venv)
+            if kickstart is not None:
+                model.set_teacher(teacher_of(venv))
+        begin = model.num_timesteps
+        began = time.monotonic()
+        remaining = max(0, ends[k] - model.num_timesteps)
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callbacks,
+                progress_bar=not args.no_progress,
+                # A warm start counts its steps, so PPO continues from there; a later stage
+                # continues the count (and a schedule runs on to the stage's end).
+                reset_num_timesteps=resume_from is None and bc_summary is None and not stages_run,
+                tb_log_name=f"{args.algo}",
+            )
+        stages_run.append(
+            {
+                "stage": k,
+                "at": 0 if k == 0 else ends[k - 1],
+                "from_steps": int(begin),
+                "to_steps": int(model.num_timesteps),
+                "wall_seconds": time.monotonic() - began,
+                "env_config": effective_config(venv),
+            }
         )
+        if model.num_timesteps < ends[k]:  # stopped by the time budget
+            break
     if curve is not None:
         curve.final()
     wall = time.monotonic() - t0
@@ -422,6 +543,8 @@ def run(args: argparse.Namespace) -> int:
         "steps_per_second": done / wall if wall > 0 else None,
         "stopped_by_time_budget": bool(args.time_budget_min is not None and model.num_timesteps < timesteps),
         "behaviour_cloning": bc_summary,
+        # What each curriculum stage ran on, as the env reported its configuration.
+        "stages": stages_run if curriculum else [],
     }
     write_json(out / "train_summary.json", summary)
     if curve is not None and curve.best is not None:

@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 import torch
+from cli_runner import cli
 from stable_baselines3 import PPO
-from test_baselines import cli
 
 import quadmanip.sb3
 from baselines.asymmetric import AsymmetricActorCriticPolicy

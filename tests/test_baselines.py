@@ -4,23 +4,10 @@ and over a real gRPC server), evaluation of what it wrote, and the paper reprodu
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def cli(module: str, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", f"baselines.{module}", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+from cli_runner import ROOT, cli
 
 
 @pytest.mark.parametrize(

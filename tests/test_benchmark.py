@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from test_baselines import cli
+from cli_runner import cli
 
 import quadmanip
 from baselines import metrics
