@@ -5,12 +5,10 @@ from __future__ import annotations
 
 import json
 import pickle
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import cli
 from stable_baselines3.common.vec_env import VecNormalize
 
 from baselines.normalize import PassthroughVecNormalize, passthrough_index
@@ -77,13 +75,8 @@ def test_a_run_with_passthrough_entries_saves_them_and_evaluates(tmp_path):
         "env = { observation = { error_integral = { scale = [0.01, 0.03] } } }\n"
     )
     out = tmp_path / "run"
-    root = Path(__file__).resolve().parents[1]
-
-    def cli(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", *args], cwd=root, capture_output=True, text=True, timeout=600)
-
     r = cli(
-        "baselines.train",
+        "train",
         "--action-mode",
         "dob",
         "--hyperparams",
@@ -101,6 +94,6 @@ def test_a_run_with_passthrough_entries_saves_them_and_evaluates(tmp_path):
     with open(out / "vecnormalize.pkl", "rb") as f:
         vn = pickle.load(f)
     assert type(vn) is PassthroughVecNormalize and len(vn.passthrough) == 6
-    r = cli("baselines.evaluate", "--policy", str(out), "--episodes", "2", "--json")
+    r = cli("evaluate", "--policy", str(out), "--episodes", "2", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["results"][0]["episodes"] == 2
