@@ -164,6 +164,41 @@ pub fn zeta_of(q: &[f64; 8]) -> [f64; 6] {
     ZETA_INDEX.map(|i| q[i])
 }
 
+/// Of the two values of a turn `e` (rad, wrapped to (−π, π]) that a turn of under 2π can
+/// name — `e` and `e ∓ 2π` — the one nearer `prev`: an angle error followed from step to step
+/// without the jump at ±π (`observation.continuous_angles`). Within (−2π, 2π).
+#[inline]
+pub fn nearest_turn(prev: f64, e: f64) -> f64 {
+    let other = if e > 0.0 {
+        e - std::f64::consts::TAU
+    } else {
+        e + std::f64::consts::TAU
+    };
+    if (other - prev).abs() < (e - prev).abs() {
+        other
+    } else {
+        e
+    }
+}
+
+/// Of the two rotation vectors of one rotation that name a turn of under 2π — `v` (angle
+/// θ = |v| ∈ [0, π]) and `v·(θ − 2π)/θ` (the turn the other way round, angle 2π − θ) — the one
+/// nearer `prev`: a rotation error followed from step to step without the flip of its axis at
+/// θ = π (`observation.continuous_angles`). `v` itself at the identity.
+#[inline]
+pub fn nearest_rotation_vector(prev: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let theta = v.norm();
+    if theta == 0.0 {
+        return *v;
+    }
+    let other = v * ((theta - std::f64::consts::TAU) / theta);
+    if (other - prev).norm_squared() < (v - prev).norm_squared() {
+        other
+    } else {
+        *v
+    }
+}
+
 /// Wraps an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
@@ -399,6 +434,48 @@ mod tests {
             Vector3::y(),
             epsilon = 1e-15
         );
+    }
+
+    /// The other branch is the same rotation (and the same turn modulo 2π), and the branch
+    /// chosen is continuous along a path that crosses π, where the principal value jumps.
+    #[test]
+    fn nearest_branches_name_the_same_rotation_and_stay_continuous_through_pi() {
+        let mut rng = crate::rng::Rng::new(9, 0);
+        for _ in 0..500 {
+            let axis = Vector3::new(
+                rng.uniform_in(-1.0, 1.0),
+                rng.uniform_in(-1.0, 1.0),
+                rng.uniform_in(-1.0, 1.0),
+            )
+            .normalize();
+            // A turn about `axis` from 2.5 to 3.8 rad: the principal vector flips at π.
+            let (mut prev_v, mut prev_e) = (axis * 2.5, 2.5);
+            let (mut jump_v, mut jump_e) = (0.0f64, 0.0f64);
+            for k in 1..=130 {
+                let t = 2.5 + 0.01 * f64::from(k);
+                let r = nalgebra::Rotation3::new(axis * t);
+                let v = rotation_vector(r.matrix());
+                let e = wrap_angle(t);
+                jump_v = jump_v.max((v - axis * (t - 0.01)).norm());
+                jump_e = jump_e.max((e - (t - 0.01)).abs());
+                let cv = nearest_rotation_vector(&prev_v, &v);
+                let ce = nearest_turn(prev_e, e);
+                assert!((nalgebra::Rotation3::new(cv).matrix() - r.matrix()).norm() < 1e-9);
+                assert!((wrap_angle(ce) - e).abs() < 1e-12);
+                assert!((cv - prev_v).norm() < 0.011, "{k}: {cv:?} after {prev_v:?}");
+                assert!((ce - prev_e).abs() < 0.011, "{k}: {ce} after {prev_e}");
+                assert!((cv - axis * t).norm() < 1e-9 && (ce - t).abs() < 1e-12);
+                (prev_v, prev_e) = (cv, ce);
+            }
+            // What the principal values do on the same path.
+            assert!(jump_v > 6.0 && jump_e > 6.0, "{jump_v} {jump_e}");
+        }
+        assert_eq!(
+            nearest_rotation_vector(&Vector3::x(), &Vector3::zeros()),
+            Vector3::zeros()
+        );
+        assert_eq!(nearest_turn(-1.0, 0.5), 0.5);
+        assert_eq!(nearest_turn(-3.0, 0.5), 0.5 - std::f64::consts::TAU);
     }
 
     #[test]

@@ -918,3 +918,110 @@ fn privileged_state_offsets_show_the_measurement_error() {
     // tanh(0.4 · 15 mm / 20 mm) ≈ 0.29.
     assert!((0.1..0.6).contains(&noisy), "{noisy}");
 }
+
+/// `observation.continuous_angles`: while the body turns through the goal's antipode in yaw,
+/// `dpsi_goal_q` follows the turn past ±π where the principal value jumps by 2π, and the
+/// rotation-vector error never flips; both name the plain env's errors (the same turn modulo
+/// 2π, the same rotation), stay inside the spec's bounds, and every other entry is the plain
+/// env's, bit for bit.
+#[test]
+fn continuous_angle_errors_follow_a_turn_through_pi() {
+    use std::f64::consts::{PI, TAU};
+    let mut plain = EnvConfig::new(TaskKind::Reach, ActionMode::Setpoint);
+    plain.reach.terminate_on_success = false;
+    plain.observation.fine_error_scale = Some([0.02, 0.05]);
+    let mut cont = plain.clone();
+    cont.observation.continuous_angles = true;
+    let n = 8;
+    let mut a = batch(plain, n, 3);
+    let mut b = batch(cont, n, 3);
+    let d = a.spec().obs_dim;
+    assert_eq!(b.spec().obs_dim, d);
+    let names = a.spec().obs_names.clone();
+    let at = |name: &str| names.iter().position(|x| x == name).unwrap();
+    let (ipsi, irot) = (at("dpsi_goal_q"), at("rx_err"));
+    let followed = [
+        ipsi,
+        irot,
+        irot + 1,
+        irot + 2,
+        at("fine_dpsi_goal_q"),
+        at("fine_rx_err"),
+        at("fine_ry_err"),
+        at("fine_rz_err"),
+    ];
+    let high = b.spec().obs_high.clone();
+    for &k in &followed[..4] {
+        assert!((a.spec().obs_high[k] - (PI + 0.01) as f32).abs() < 1e-6);
+        assert!((b.spec().obs_high[k] - (TAU + 0.01) as f32).abs() < 1e-6);
+    }
+    // Each env holds its position and joints and turns to 0.8 rad beyond the goal's yaw
+    // antipode, the short way from its start (so through the antipode) where that is under π.
+    let o0 = a.observations().to_vec();
+    let mut act = vec![0.0f32; n * 6];
+    let mut turning = vec![false; n];
+    for i in 0..n {
+        let o = &o0[i * d..(i + 1) * d];
+        let e0 = f64::from(o[ipsi]);
+        let psi0 = f64::from(o[at("sin_psi")]).atan2(f64::from(o[at("cos_psi")]));
+        let target = psi0 + e0 - e0.signum() * (PI + 0.8);
+        turning[i] = e0.abs() > 0.9;
+        let half = [3.0, 3.0, 1.5];
+        for k in 0..3 {
+            act[i * 6 + k] = (f64::from(o[k]) / half[k]) as f32;
+        }
+        act[i * 6 + 3] = (quadmanip_core::kinematics::wrap_angle(target) / PI) as f32;
+        act[i * 6 + 4] = ((f64::from(o[at("theta1")]) - PI / 2.0) / (PI / 2.0)) as f32;
+        act[i * 6 + 5] = (f64::from(o[at("theta2")]) / (PI / 2.0)) as f32;
+    }
+    assert!(turning.iter().filter(|t| **t).count() >= 3, "{turning:?}");
+    let (mut prev_a, mut prev_b) = (o0, b.observations().to_vec());
+    let mut jump_plain = vec![0.0f64; n];
+    let mut past_pi = vec![false; n];
+    for step in 0..250 {
+        a.step(&act).unwrap();
+        b.step(&act).unwrap();
+        let (oa, ob) = (a.observations().to_vec(), b.observations().to_vec());
+        for i in 0..n {
+            let (x, y) = (&oa[i * d..(i + 1) * d], &ob[i * d..(i + 1) * d]);
+            for k in (0..d).filter(|k| !followed.contains(k)) {
+                assert_eq!(
+                    x[k].to_bits(),
+                    y[k].to_bits(),
+                    "env {i}, step {step}, {}",
+                    names[k]
+                );
+            }
+            for &k in &followed[..4] {
+                assert!(y[k].abs() <= high[k], "{}: {}", names[k], y[k]);
+            }
+            let (ea, eb) = (f64::from(x[ipsi]), f64::from(y[ipsi]));
+            assert!(
+                quadmanip_core::kinematics::wrap_angle(eb - ea).abs() < 1e-5,
+                "{ea} {eb}"
+            );
+            let va = [0, 1, 2].map(|j| f64::from(x[irot + j]));
+            let vb = [0, 1, 2].map(|j| f64::from(y[irot + j]));
+            let ra = nalgebra::Rotation3::new(nalgebra::Vector3::from(va));
+            let rb = nalgebra::Rotation3::new(nalgebra::Vector3::from(vb));
+            assert!(
+                (ra.matrix() - rb.matrix()).norm() < 1e-4,
+                "env {i}, step {step}"
+            );
+            let pa = &prev_a[i * d..(i + 1) * d];
+            let pb = &prev_b[i * d..(i + 1) * d];
+            jump_plain[i] = jump_plain[i].max(f64::from((x[ipsi] - pa[ipsi]).abs()));
+            assert!((y[ipsi] - pb[ipsi]).abs() < 0.3, "env {i}, step {step}");
+            let dv = (0..3)
+                .map(|j| (y[irot + j] - pb[irot + j]).powi(2))
+                .sum::<f32>();
+            assert!(dv.sqrt() < 0.3, "env {i}, step {step}: {vb:?}");
+            past_pi[i] |= eb.abs() > PI + 0.5;
+        }
+        (prev_a, prev_b) = (oa, ob);
+    }
+    for i in (0..n).filter(|i| turning[*i]) {
+        assert!(past_pi[i], "env {i} did not turn past the antipode");
+        assert!(jump_plain[i] > 5.0, "env {i}: the plain entry did not jump");
+    }
+}

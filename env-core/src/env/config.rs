@@ -442,6 +442,16 @@ pub struct ObservationConfig {
     /// `residual` mode only. Default none.
     #[serde(default)]
     pub dob_disturbance: Option<[f64; 2]>,
+    /// The angular goal errors `rx_err, ry_err, rz_err` (the rotation vector of
+    /// `R_goal·R_eeᵀ`) and `dpsi_goal_q` (ψ) — and their `fine_` entries — followed from agent
+    /// step to agent step instead of jumping at ±π. Of the two values that name the same error
+    /// as a turn of under 2π (for ψ: `e` and `e ∓ 2π`; for the rotation vector `v` of angle θ:
+    /// `v` and `v·(θ − 2π)/θ`, the turn the other way round), each step observes the one
+    /// nearer the previous step's; the principal one (|·| ≤ π) at every reset. Near a half
+    /// turn the principal values flip sign with every small motion, and a policy's yaw command
+    /// flips with them. The entries' bounds become ±2π. Default off.
+    #[serde(default)]
+    pub continuous_angles: bool,
     /// Appends, last, what the agent cannot observe and a critic may be given (asymmetric
     /// actor-critic; [`PRIVILEGED_ENTRIES`](super::PRIVILEGED_ENTRIES), named `priv_*`): the
     /// true state's offset from the observed one, the rotors' actual thrusts, the payload

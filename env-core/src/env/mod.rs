@@ -85,7 +85,10 @@ use crate::control::{Controller, ControllerKind, ZetaTrajectory, replanning_lag}
 use crate::dynamics::group::{self, GROUP, PlantLanes};
 use crate::dynamics::{Actuation, Inputs, ModelAt, State, Wrench};
 use crate::error::{Error, Result};
-use crate::kinematics::{Pose, fk, rotation_angle, rotation_vector, zeta_of};
+use crate::kinematics::{
+    Pose, fk, nearest_rotation_vector, nearest_turn, rotation_angle, rotation_vector, wrap_angle,
+    zeta_of,
+};
 use crate::lanes::Lanes;
 use crate::model::Model;
 use crate::rng::Rng;
@@ -272,6 +275,10 @@ pub(crate) struct EnvData {
     /// `actions.residual_washout`'s low-pass of the correction (m/s², rad/s²; zero without it).
     #[serde(default)]
     res_lp: [f64; 6],
+    /// `observation.continuous_angles`' last observed `rx_err … rz_err` and `dpsi_goal_q`
+    /// (rad; zero without it).
+    #[serde(default)]
+    angle_err: ([f64; 3], f64),
     latency: usize,
     /// The latency's action queue (f32, like `prev_action`).
     queue: [[f32; MAX_ACT]; MAX_LATENCY + 1],
@@ -339,6 +346,7 @@ impl Env {
                 prev_action: [0.0f32; MAX_ACT],
                 err_int: [0.0; 6],
                 res_lp: [0.0; 6],
+                angle_err: ([0.0; 3], 0.0),
                 latency: 0,
                 queue: [[0.0f32; MAX_ACT]; MAX_LATENCY + 1],
                 wind: Vector3::zeros(),
@@ -531,6 +539,7 @@ impl Env {
         )?;
         self.data.v_obs = self.data.ctrl.velocity_estimates();
         self.update_reference();
+        self.follow_angle_errors(true);
         Ok(())
     }
 
@@ -1007,6 +1016,7 @@ impl Env {
         self.integrate_error();
         let done = termination.is_some() || truncated;
         let episode = done.then(|| self.episode_stats(pos_err, ori_err));
+        self.follow_angle_errors(false);
         self.observe(obs);
         StepInfo {
             reward_terms: terms,
@@ -1077,16 +1087,24 @@ impl Env {
         let sh = &self.shared;
         let ee = fk(&sh.model, &self.data.q_obs);
         let goal = self.goal();
+        let goal_zeta = self.goal_zeta();
+        let (rot_err, psi_err) = if sh.config.observation.continuous_angles {
+            let (v, e) = self.data.angle_err;
+            (Vector3::from(v), e)
+        } else {
+            principal_angle_errors(&goal, &ee, &goal_zeta, &self.data.q_obs)
+        };
         let m = spec::Measured {
             q: self.data.q_obs,
             v: self.data.v_obs,
             center: sh.config.limits.arena_center,
             ee,
-            rot_err: rotation_vector(&(goal.rot * ee.rot.transpose())),
+            rot_err,
+            psi_err,
             goal,
             held: self.payload_held(),
             time_left: 1.0 - self.data.steps as f64 / sh.spec.max_steps as f64,
-            goal_zeta: self.goal_zeta(),
+            goal_zeta,
         };
         spec::write_observation(&m, &self.data.prev_action[..sh.spec.act_dim], obs);
         let mut end = OBS_BASE + sh.spec.act_dim;
@@ -1151,6 +1169,26 @@ impl Env {
         }
     }
 
+    /// `observation.continuous_angles` (a no-op without it): the measured state's angular goal
+    /// errors on the branch nearest the last observed ones, or the principal ones at a
+    /// `reset`.
+    fn follow_angle_errors(&mut self, reset: bool) {
+        if !self.shared.config.observation.continuous_angles {
+            return;
+        }
+        let ee = fk(&self.shared.model, &self.data.q_obs);
+        let (v, e) = principal_angle_errors(&self.goal(), &ee, &self.goal_zeta(), &self.data.q_obs);
+        self.data.angle_err = if reset {
+            (v.into(), e)
+        } else {
+            let (pv, pe) = self.data.angle_err;
+            (
+                nearest_rotation_vector(&Vector3::from(pv), &v).into(),
+                nearest_turn(pe, e),
+            )
+        };
+    }
+
     /// One agent step of `observation.error_integral` (a no-op without it): the measured
     /// ζ goal error times the agent step, added while the ζ position error is inside the
     /// band, each component held within its `±scale`.
@@ -1173,6 +1211,20 @@ impl Env {
             *i = (*i + v * dt).clamp(-s, s);
         }
     }
+}
+
+/// The angular goal errors of the observation, principal values: the rotation vector of
+/// `R_goal·R_eeᵀ` (angle in [0, π]) and ψ's ζ-space error wrapped to (−π, π].
+fn principal_angle_errors(
+    goal: &Pose,
+    ee: &Pose,
+    goal_zeta: &[f64; 6],
+    q: &[f64; 8],
+) -> (Vector3<f64>, f64) {
+    (
+        rotation_vector(&(goal.rot * ee.rot.transpose())),
+        wrap_angle(goal_zeta[3] - zeta_of(q)[3]),
+    )
 }
 
 /// What an agent step carries from its start through its 1 kHz substeps to its end

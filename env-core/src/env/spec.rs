@@ -28,8 +28,11 @@ pub(super) struct Measured {
     pub ee: Pose,
     /// The task's current goal.
     pub goal: Pose,
-    /// Rotation vector of `R_goal·R_eeᵀ` (rad).
+    /// Rotation vector of `R_goal·R_eeᵀ` (rad; on the followed branch with
+    /// `observation.continuous_angles`).
     pub rot_err: Vector3<f64>,
+    /// ψ's goal error in ζ space (rad; wrapped, or on the followed branch).
+    pub psi_err: f64,
     /// The task's object is held.
     pub held: bool,
     /// Fraction of the episode left.
@@ -45,6 +48,8 @@ pub(super) struct BoundsOf {
     span: f64,
     max_speed: f64,
     max_joint_rate: f64,
+    /// The largest angular goal error: π, or 2π with `observation.continuous_angles`.
+    turn: f64,
 }
 
 /// One observation entry.
@@ -86,7 +91,7 @@ const SPEED: fn(&BoundsOf) -> f64 = |b| 2.0 * b.max_speed;
 const EULER_RATE: fn(&BoundsOf) -> f64 = |_| 1.0e4;
 const JOINT_RATE: fn(&BoundsOf) -> f64 = |b| 2.0 * b.max_joint_rate;
 const REACH: fn(&BoundsOf) -> f64 = |b| 2.0 * b.span + 3.0;
-const ROT_VEC: fn(&BoundsOf) -> f64 = |_| PI + 0.01;
+const ROT_VEC: fn(&BoundsOf) -> f64 = |b| b.turn + 0.01;
 
 /// The observation before the previous action, in order.
 pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
@@ -281,9 +286,9 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
     ),
     e(
         "dpsi_goal_q",
-        "goal in ζ space − measured ζ (rad, wrapped)",
+        "goal in ζ space − measured ζ (rad, wrapped; followed past ±π with `continuous_angles`)",
         ROT_VEC,
-        |m| wrap_angle(m.goal_zeta[3] - zeta_of(&m.q)[3]),
+        |m| m.psi_err,
     ),
     e(
         "dtheta1_goal_q",
@@ -441,6 +446,11 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
         span: l.arena_half.iter().fold(0.0f64, |m, v| m.max(*v)),
         max_speed: lim.max_speed,
         max_joint_rate: lim.max_joint_rate,
+        turn: if cfg.observation.continuous_angles {
+            std::f64::consts::TAU
+        } else {
+            PI
+        },
     };
     let (mut low, mut high): (Vec<f32>, Vec<f32>) = OBS_LAYOUT
         .iter()
