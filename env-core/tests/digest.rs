@@ -79,12 +79,15 @@ fn digest(task: TaskKind, mode: ActionMode, controller: &str) -> (u64, [usize; 3
         h.f64s(b.rewards());
         h.bools(b.terminated());
         h.bools(b.truncated());
-        // The terms recorded before `precision` (the ninth, 0 at the default weights) was added.
+        // The terms recorded before `precision`, `body_rate` and `joint_rate` (the ninth to
+        // eleventh, 0 at the default weights) were added.
         let terms = b.reward_term_rows();
         let n = quadmanip_core::env::N_REWARD_TERMS;
         for row in terms.chunks(n) {
-            assert_eq!(row[n - 1].to_bits(), 0.0f64.to_bits());
-            h.f64s(&row[..n - 1]);
+            for v in &row[8..] {
+                assert_eq!(v.to_bits(), 0.0f64.to_bits());
+            }
+            h.f64s(&row[..8]);
         }
         h.f64s(&b.episode_stat_rows());
         h.f32s(b.reference_actions());

@@ -89,7 +89,9 @@ fn reward_terms_sum_exactly_to_the_reward() {
                 + t.success
                 + t.crash
                 + t.grasp
-                + t.precision;
+                + t.precision
+                + t.body_rate
+                + t.joint_rate;
             assert_eq!(sum.to_bits(), info.reward.to_bits());
             assert_eq!(b.rewards()[i].to_bits(), info.reward.to_bits());
             // The terms are what the docs say they are (default weights 1 and 0.2).

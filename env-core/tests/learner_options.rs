@@ -307,6 +307,66 @@ fn the_precision_term_is_its_formula_and_bounded() {
     }
 }
 
+/// `body_rate = −w_b·‖ω_B‖²`, `joint_rate = −w_j·‖θ̇‖²` of the true state at the step
+/// boundary; with them on, every other term, the observations and the dynamics are bit for bit
+/// those of the env without them (the penalty changes only the reward), and the reward is
+/// still the exact sum of its terms.
+#[test]
+fn the_rate_terms_are_their_formula_and_change_nothing_else() {
+    let ov = serde_json::json!({"reward": {"body_rate": 0.01, "joint_rate": 0.002}});
+    let on = EnvConfig::with_overrides(TaskKind::Reach, ActionMode::Motor, &ov).unwrap();
+    let off = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+    let n = 3;
+    let (mut a, mut b) = (batch(on, n, 5), batch(off, n, 5));
+    let mut rng = Rng::new(7, 7);
+    let (mut most_body, mut most_joint) = (0.0f64, 0.0f64);
+    for k in 0..300 {
+        let act: Vec<f32> = if k % 4 == 0 {
+            (0..n * 6)
+                .map(|_| rng.uniform_in(-1.0, 1.0) as f32)
+                .collect()
+        } else {
+            b.reference_actions().to_vec()
+        };
+        a.step(&act).unwrap();
+        b.step(&act).unwrap();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(a.observations()), bits(b.observations()), "step {k}");
+        for i in 0..n {
+            let (ia, ib) = (a.info(i).unwrap(), b.info(i).unwrap());
+            let (ta, tb) = (ia.reward_terms.to_array(), ib.reward_terms.to_array());
+            for j in 0..9 {
+                assert_eq!(ta[j].to_bits(), tb[j].to_bits(), "step {k}, term {j}");
+            }
+            assert_eq!((tb[9], tb[10]), (0.0, 0.0));
+            assert_eq!(ia.reward_terms.sum().to_bits(), ia.reward.to_bits());
+            if a.was_reset(i) {
+                continue;
+            }
+            let x = a.env(i).unwrap().sim().state();
+            let w = x.omega_body();
+            let [d1, d2] = x.theta_dot();
+            let body = -0.01 * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+            let joint = -0.002 * (d1 * d1 + d2 * d2);
+            assert!((ia.reward_terms.body_rate - body).abs() <= 1e-15 * body.abs().max(1e-300));
+            assert!((ia.reward_terms.joint_rate - joint).abs() <= 1e-15 * joint.abs().max(1e-300));
+            most_body = most_body.max(-body);
+            most_joint = most_joint.max(-joint);
+        }
+    }
+    // The random actions move the body and the arm: the terms are not idle.
+    assert!(
+        most_body > 1e-3 && most_joint > 1e-4,
+        "{most_body} {most_joint}"
+    );
+    for (k, field) in ["reward.body_rate", "reward.joint_rate"].iter().enumerate() {
+        let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Motor);
+        *[&mut cfg.reward.body_rate, &mut cfg.reward.joint_rate][k] = f64::INFINITY;
+        let e = cfg.validate().unwrap_err();
+        assert!(e.to_string().contains(field), "{e}");
+    }
+}
+
 /// `reach.start_at_goal = 1`: every episode starts at rest at the goal's IK, so the
 /// end-effector is on the goal (FK of the IK) and the reference holds it there; at 0.5
 /// about half do.

@@ -57,6 +57,8 @@ def test_single_env_reward_terms_sum_and_info():
             "crash",
             "grasp",
             "precision",
+            "body_rate",
+            "joint_rate",
         }
     assert len(env.unwrapped.obs_names) == obs.shape[0]
 

@@ -174,6 +174,16 @@ pub struct RewardWeights {
     pub precision: f64,
     /// The `[s_p (m), s_o (rad)]` pairs of the `precision` term (1 to 4).
     pub precision_scale: Vec<[f64; 2]>,
+    /// `body_rate = −body_rate·‖ω_B‖²` every step (per rad²/s²), `ω_B` the body's angular
+    /// velocity at the step boundary: the angular-velocity penalty of the motor-level peers
+    /// ("Learning to Fly in Seconds"), which the `precision` term alone does not pay for on the
+    /// way to the goal. Default 0 (off).
+    pub body_rate: f64,
+    /// `joint_rate = −joint_rate·‖θ̇‖²` every step (per rad²/s²), `θ̇` the arm's two joint
+    /// rates: joint 1 turns about body x, so a fast swing of the arm reacts on the body's roll
+    /// (a motor-level policy that slams the arm at 9 rad/s towards its goal tilts the body
+    /// beyond recovery on some starts; experiments of 2026-12-22). Default 0 (off).
+    pub joint_rate: f64,
 }
 
 impl Default for RewardWeights {
@@ -189,6 +199,8 @@ impl Default for RewardWeights {
             grasp: 2.0,
             precision: 0.0,
             precision_scale: vec![[0.05, 0.15]],
+            body_rate: 0.0,
+            joint_rate: 0.0,
         }
     }
 }
@@ -734,6 +746,8 @@ impl EnvConfig {
             ("reward.crash", w.crash),
             ("reward.grasp", w.grasp),
             ("reward.precision", w.precision),
+            ("reward.body_rate", w.body_rate),
+            ("reward.joint_rate", w.joint_rate),
         ] {
             if !v.is_finite() {
                 return Err(Error::config(name, "must be finite"));

@@ -1007,6 +1007,12 @@ impl Env {
                 .sum::<f64>();
             terms.precision = w.precision * k / w.precision_scale.len() as f64;
         }
+        if w.body_rate != 0.0 || w.joint_rate != 0.0 {
+            let x = self.data.sim.state();
+            let [d1, d2] = x.theta_dot();
+            terms.body_rate = -w.body_rate * x.omega_body().norm_squared();
+            terms.joint_rate = -w.joint_rate * (d1 * d1 + d2 * d2);
+        }
         let reward = terms.sum();
         self.data.acc.ret += reward;
         self.data.prev_action = a.map(|v| v as f32);

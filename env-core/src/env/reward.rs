@@ -12,10 +12,12 @@ pub const REWARD_TERMS: [&str; N_REWARD_TERMS] = [
     "crash",
     "grasp",
     "precision",
+    "body_rate",
+    "joint_rate",
 ];
 
 /// Number of reward terms.
-pub const N_REWARD_TERMS: usize = 9;
+pub const N_REWARD_TERMS: usize = 11;
 
 /// The reward terms of one step (weights in [`RewardWeights`](super::RewardWeights)).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -38,6 +40,10 @@ pub struct RewardTerms {
     pub grasp: f64,
     /// `precision·(exp(−‖Δp‖/s_p) + exp(−angle/s_o))/2`.
     pub precision: f64,
+    /// `−body_rate·‖ω_B‖²`.
+    pub body_rate: f64,
+    /// `−joint_rate·‖θ̇‖²`.
+    pub joint_rate: f64,
 }
 
 impl RewardTerms {
@@ -53,6 +59,8 @@ impl RewardTerms {
             self.crash,
             self.grasp,
             self.precision,
+            self.body_rate,
+            self.joint_rate,
         ]
     }
 
@@ -78,6 +86,8 @@ mod tests {
             crash: 7.0,
             grasp: 8.0,
             precision: 9.0,
+            body_rate: 10.0,
+            joint_rate: 11.0,
         };
         let a = t.to_array();
         for (k, name) in REWARD_TERMS.iter().enumerate() {
@@ -91,10 +101,12 @@ mod tests {
                 "crash" => t.crash,
                 "grasp" => t.grasp,
                 "precision" => t.precision,
+                "body_rate" => t.body_rate,
+                "joint_rate" => t.joint_rate,
                 other => panic!("unnamed term {other}"),
             };
             assert_eq!(a[k], by_name, "{name}");
         }
-        assert_eq!(t.sum(), 45.0);
+        assert_eq!(t.sum(), 66.0);
     }
 }
