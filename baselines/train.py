@@ -100,7 +100,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--torch-threads",
         type=int,
         default=1,
-        help="torch CPU threads (default 1: faster than 2 for these small networks on 2 cores)",
+        help="torch CPU threads outside PPO/SAC's gradient updates: the per-step policy calls of the "
+        "rollouts and the learning curve (default 1: faster than 2 for these small networks on 2 cores)",
+    )
+    ap.add_argument(
+        "--update-threads",
+        type=int,
+        default=None,
+        help="torch CPU threads for the gradient updates (default: the recipe's `update_threads`, else 1); "
+        "the trained bits depend on it",
     )
     return ap.parse_args(argv)
 
@@ -216,6 +224,11 @@ def run(args: argparse.Namespace) -> int:
     norm_reward = bool(hp.pop("norm_reward", True))
     passthrough = hp.pop("normalize_passthrough", [])
     critic_only = hp.pop("critic_only", [])
+    hp_update_threads = hp.pop("update_threads", 1)
+    update_threads = args.update_threads if args.update_threads is not None else hp_update_threads
+    if not isinstance(update_threads, int) or isinstance(update_threads, bool) or update_threads < 1:
+        where = "--update-threads" if args.update_threads is not None else "--hyperparams: update_threads"
+        raise UsageError(f"{where}: must be an integer >= 1, got {update_threads!r}")
     env_cfg = {**hp.pop("env", {}), **cli_env}
     if env_cfg.get("seed_stream", "train") != "train":
         raise UsageError(
@@ -376,6 +389,8 @@ def run(args: argparse.Namespace) -> int:
         "normalize_passthrough": passthrough,
         "critic_only": critic_only,
         "stagger": stagger,
+        "torch_threads": args.torch_threads,
+        "update_threads": update_threads,
         "remote": args.remote,
         # The policy's configuration: the last stage's (the first's is `curriculum[0]`).
         "env_config": stage_cfgs[-1],
@@ -457,6 +472,24 @@ def run(args: argparse.Namespace) -> int:
                 return True
             return (time.monotonic() - t0) < 60.0 * args.time_budget_min
 
+    class UpdateThreads(BaseCallback):
+        """The gradient updates on ``update_threads`` torch threads, everything else on
+        ``--torch-threads``. PPO's update on 4096-sample minibatches is two thirds of a
+        training run's time and gains from a second core; a 64-row policy call per step does
+        not (measured in baselines/experiments/2026-12-22/README.md, session 21)."""
+
+        def _on_rollout_start(self) -> None:
+            torch.set_num_threads(args.torch_threads)
+
+        def _on_rollout_end(self) -> None:
+            torch.set_num_threads(update_threads)
+
+        def _on_training_end(self) -> None:
+            torch.set_num_threads(args.torch_threads)
+
+        def _on_step(self) -> bool:
+            return True
+
     curve = None
     if args.eval_every > 0:
         from .curve import LearningCurve
@@ -474,6 +507,9 @@ def run(args: argparse.Namespace) -> int:
         )
     callbacks = CallbackList(
         [
+            # First: the learning curve's measurement at a rollout's start runs on
+            # --torch-threads too.
+            UpdateThreads(),
             CheckpointCallback(
                 save_freq=max(1, args.checkpoint_every // num_envs),
                 save_path=str(out / "checkpoints"),

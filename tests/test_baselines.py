@@ -20,6 +20,8 @@ from cli_runner import ROOT, cli
         ("train", ["--hyperparams", "{tmp}/none.toml", "--out", "{tmp}/x"], "--hyperparams: no such file"),
         ("train", ["--set", "[1]", "--out", "{tmp}/x"], "--set: must be a JSON object"),
         ("train", ["--num-envs", "0", "--out", "{tmp}/x"], "--num-envs: must be >= 1"),
+        ("train", ["--update-threads", "0", "--out", "{tmp}/x"], "--update-threads: must be an integer >= 1"),
+        ("train", ["--hyperparams", "{tmp}/ut.toml", "--out", "{tmp}/x"], "--hyperparams: update_threads: must be"),
         ("train", ["--set", '{"reach": {"pos_tolx": 1}}', "--out", "{tmp}/x"], "reach.pos_tolx"),
         ("train", ["--remote", "127.0.0.1:1", "--out", "{tmp}/x"], "--remote 127.0.0.1:1"),
         (
@@ -42,6 +44,7 @@ from cli_runner import ROOT, cli
 def test_argument_errors_are_named(tmp_path, module, args, needle):
     # Without `observation.error_integral` there are no `int_*` entries to pass through.
     (tmp_path / "pt.toml").write_text('[ppo.default]\nnormalize_passthrough = ["int_*"]\n')
+    (tmp_path / "ut.toml").write_text('[ppo.default]\nupdate_threads = "two"\n')
     r = cli(module, *[a.replace("{tmp}", str(tmp_path)) for a in args])
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr, r.stderr
@@ -207,6 +210,50 @@ def test_the_learning_curve_is_the_benchmarks_measure_on_held_out_episodes(tmp_p
     assert r.returncode == 2 and "--eval-every: must be >= 0" in r.stderr
     r = cli("train", *args[:-1], str(tmp_path / "x"), "--eval-every", "0", "--keep-best")
     assert r.returncode == 2 and "--keep-best: needs the learning curve" in r.stderr
+
+
+def test_updates_run_on_their_own_thread_count_and_reproduce_bit_for_bit(tmp_path, monkeypatch):
+    import hashlib
+    import zipfile
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from baselines import train
+
+    seen: dict[str, set[int]] = {"update": set(), "rollout": set()}
+    ppo_train, forward = PPO.train, ActorCriticPolicy.forward
+
+    def counting_train(self, *a, **k):
+        seen["update"].add(torch.get_num_threads())
+        return ppo_train(self, *a, **k)
+
+    def counting_forward(self, *a, **k):
+        seen["rollout"].add(torch.get_num_threads())
+        return forward(self, *a, **k)
+
+    monkeypatch.setattr(PPO, "train", counting_train)
+    monkeypatch.setattr(ActorCriticPolicy, "forward", counting_forward)
+    hp = tmp_path / "plain.toml"
+    hp.write_text("[ppo.default]\nn_steps = 128\nbatch_size = 256\nn_epochs = 2\nupdate_threads = 2\n")
+
+    def run(name: str) -> str:
+        out = tmp_path / name
+        args = ["--num-envs", "4", "--timesteps", "1024", "--eval-every", "0", "--no-progress"]
+        assert train.main([*args, "--hyperparams", str(hp), "--out", str(out)]) == 0
+        with zipfile.ZipFile(out / "model.zip") as z:
+            return hashlib.sha256(z.read("policy.pth") + z.read("policy.optimizer.pth")).hexdigest()
+
+    try:
+        first = run("a")
+        assert seen == {"update": {2}, "rollout": {1}}
+        assert torch.get_num_threads() == 1  # --torch-threads again after training
+        cfg = json.loads((tmp_path / "a" / "config.json").read_text())
+        assert (cfg["torch_threads"], cfg["update_threads"]) == (1, 2)
+        assert run("b") == first
+    finally:
+        torch.set_num_threads(1)
 
 
 def test_training_over_grpc(tmp_path, server):
