@@ -30,7 +30,7 @@ build: toolchain
 # Reach-v1 (dob mode) with PPO from scratch, the shipped recipe [ppo."Reach-v1".dob] (no
 # imitation, no teacher: 4 M steps, about 9 min here, at most DEMO_MINUTES; seed 0, so unless
 # the budget stops it first its policy is models/reach-dob-scratch on the machine that trained
-# that model; another CPU or torch version changes its bits), and the benchmark of what
+# that model; another CPU or torch version may change its bits), and the benchmark of what
 # it trained against the DOB and FMRLC on held-out episodes. Everything lands under $(RESULTS)/.
 DEMO_MINUTES ?= 10
 demo: build python
