@@ -116,7 +116,21 @@ def versions() -> dict[str, str]:
         "torch": torch.__version__,
         "numpy": numpy.__version__,
         "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
+        # The same command trains other weights under another torch or on another CPU (session
+        # 22: the demo against models/reach-dob-scratch, trained under torch 2.15).
+        "cpu": _cpu_model(),
     }
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo), else what `platform` knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
 
 
 def jsonable(x: Any) -> Any:

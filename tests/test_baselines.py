@@ -251,6 +251,7 @@ def test_updates_run_on_their_own_thread_count_and_reproduce_bit_for_bit(tmp_pat
         assert torch.get_num_threads() == 1  # --torch-threads again after training
         cfg = json.loads((tmp_path / "a" / "config.json").read_text())
         assert (cfg["torch_threads"], cfg["update_threads"]) == (1, 2)
+        assert cfg["versions"]["torch"] == torch.__version__ and cfg["versions"]["cpu"] not in ("", "?")
         assert run("b") == first
     finally:
         torch.set_num_threads(1)
