@@ -476,7 +476,7 @@ def run(args: argparse.Namespace) -> int:
         """The gradient updates on ``update_threads`` torch threads, everything else on
         ``--torch-threads``. PPO's update on 4096-sample minibatches is two thirds of a
         training run's time and gains from a second core; a 64-row policy call per step does
-        not (measured in baselines/experiments/2026-12-22/README.md, session 21)."""
+        not (baselines/experiments/2026-12-22/README.md, sessions 21 and 22)."""
 
         def _on_rollout_start(self) -> None:
             torch.set_num_threads(args.torch_threads)

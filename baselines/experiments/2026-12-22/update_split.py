@@ -1,7 +1,7 @@
 """Where a training run's time goes: `baselines.train` with PPO's rollouts
 (`collect_rollouts`: env steps and per-step policy calls) and its gradient updates
-(`PPO.train`) timed apart. The arguments are `baselines.train`'s. Session 21 measured the
-motor recipe's first stage for 500 k steps with it (`split.toml`), with and without
+(`PPO.train`) timed apart. The arguments are `baselines.train`'s. Session 22 measured the
+motor recipe's first stage (the figures in this directory's README) for 500 k steps with it (`split.toml`), with and without
 `--update-threads 2`:
 
     PYTHONPATH=. python baselines/experiments/2026-12-22/update_split.py \
