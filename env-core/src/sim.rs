@@ -13,7 +13,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::{Actuation, ExtWrench, Inputs, ModelAt, State, Wrench, rk4_step_of};
+use crate::dynamics::{Actuation, ExtWrench, Inputs, ModelAt, State, Wrench, rk4_dispatch};
 use crate::error::{Error, Result};
 use crate::kinematics::{Pose, fk_body};
 use crate::model::Model;
@@ -248,7 +248,7 @@ impl Sim {
     /// The RK4 step of a prepared step (`None` where it diverges); a group of sims can take
     /// it together instead ([`crate::dynamics::group`]) and hand each its lane.
     pub fn integrate(&self, p: &PreparedStep, ext: &Wrench) -> Option<State> {
-        let (next, ok) = rk4_step_of(
+        let (next, ok) = rk4_dispatch(
             &ModelAt {
                 model: &self.model,
                 payload_kg: self.payload_kg,

@@ -148,7 +148,7 @@ pub fn rk4_step(
     gravity: bool,
 ) -> Option<State> {
     let u = [0.0, 0.5 * dt, dt].map(|s| Actuation::from(inputs_at(s)));
-    let (next, ok) = rk4_step_of(
+    let (next, ok) = rk4_dispatch(
         &ModelAt { model, payload_kg },
         &x.0,
         &u,
@@ -194,6 +194,51 @@ pub fn rk4_step_of<T: Real>(
         ok = ok.and(v.finite());
     }
     (next, ok)
+}
+
+/// [`rk4_step_of`] compiled for AVX2 where the running CPU has it, else for the build's
+/// baseline (SSE2 on x86-64): the one entry point of the RK4 step, for one env (`f64`) and
+/// for a group ([`super::group`]).
+///
+/// The same source either way and the same IEEE operations (Rust never contracts `a·b + c`
+/// into an FMA, and the sines and cosines are the same libm calls), so the choice changes
+/// speed only, never a bit: AVX2's three-operand VEX forms and wider registers spare the
+/// register copies and spills the SSE2 build is full of.
+///
+/// The crate's only `unsafe`: calling a `#[target_feature]` function, which is sound once the
+/// feature is detected on the running CPU.
+#[allow(unsafe_code)]
+#[inline]
+pub fn rk4_dispatch<T: Real, P: Plant<T>>(
+    plant: &P,
+    x: &StateVec<T>,
+    inputs: &[Actuation<T>; 3],
+    ext: &ExtWrench<T>,
+    dt: f64,
+    gravity: bool,
+) -> (StateVec<T>, T::Mask) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { rk4_avx2(plant, x, inputs, ext, dt, gravity) };
+        }
+    }
+    rk4_step_of(plant, x, inputs, ext, dt, gravity)
+}
+
+/// [`rk4_step_of`] compiled for AVX2 (the same source; lanes become `ymm` registers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn rk4_avx2<T: Real, P: Plant<T>>(
+    plant: &P,
+    x: &StateVec<T>,
+    inputs: &[Actuation<T>; 3],
+    ext: &ExtWrench<T>,
+    dt: f64,
+    gravity: bool,
+) -> (StateVec<T>, T::Mask) {
+    rk4_step_of(plant, x, inputs, ext, dt, gravity)
 }
 
 /// An RK4 rollout at step `dt` from `x0` under `inputs` (rows of `[F1, F2, F3, F4, τ1, τ2]`,

@@ -18,7 +18,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::{
     Actuation, ExtWrench, Inputs, JointStops, ModelAt, NX, Plant, State, StateVec, Wrench,
-    forward::rk4_step_of,
+    forward::rk4_dispatch,
 };
 use crate::lanes::{LaneMask, Lanes};
 use crate::spatial::{AxialInertia, Inertia};
@@ -184,11 +184,8 @@ pub fn rk4_step_group<const N: usize>(
     std::array::from_fn(|l| ok.0[l].then(|| lane_state(&next, l)))
 }
 
-/// The group's RK4 step in lanes, compiled for AVX2 where the CPU has it.
-///
-/// The only `unsafe` of the crate: calling a `#[target_feature]` function, which is sound
-/// once the feature is detected on the running CPU.
-#[allow(unsafe_code)]
+/// The group's RK4 step in lanes, compiled for AVX2 where the CPU has it
+/// ([`rk4_dispatch`]).
 #[inline]
 pub fn rk4_lanes<const N: usize>(
     plant: &PlantLanes<N>,
@@ -198,28 +195,7 @@ pub fn rk4_lanes<const N: usize>(
     dt: f64,
     gravity: bool,
 ) -> (StateVec<Lanes<N>>, LaneMask<N>) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { rk4_avx2(plant, x, inputs, ext, dt, gravity) };
-        }
-    }
-    rk4_step_of(plant, x, inputs, ext, dt, gravity)
-}
-
-/// [`rk4_step_of`] compiled for AVX2 (the same source; the lanes become `ymm` registers).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn rk4_avx2<const N: usize>(
-    plant: &PlantLanes<N>,
-    x: &StateVec<Lanes<N>>,
-    inputs: &[Actuation<Lanes<N>>; 3],
-    ext: &ExtWrench<Lanes<N>>,
-    dt: f64,
-    gravity: bool,
-) -> (StateVec<Lanes<N>>, LaneMask<N>) {
-    rk4_step_of(plant, x, inputs, ext, dt, gravity)
+    rk4_dispatch(plant, x, inputs, ext, dt, gravity)
 }
 
 /// [`super::rollout`] of `B` trajectories at once, stepped in groups of [`GROUP`]: `x0`

@@ -42,7 +42,7 @@ pub use crba::{
 };
 pub use energy::{kinetic_energy_bodies, mechanical_energy, momentum_world};
 pub use forward::{
-    Derivative, forward_dynamics, rk4_step, rk4_step_of, rollout, state_derivative,
+    Derivative, forward_dynamics, rk4_dispatch, rk4_step, rk4_step_of, rollout, state_derivative,
     state_derivative_of,
 };
 pub use rnea::{rnea, rnea_with};
