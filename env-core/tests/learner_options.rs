@@ -1085,3 +1085,92 @@ fn continuous_angle_errors_follow_a_turn_through_pi() {
         assert!(jump_plain[i] > 5.0, "env {i}: the plain entry did not jump");
     }
 }
+
+/// `actions.residual_sigma_scale`: two more actions, added to the σ loop's roll and pitch
+/// accelerations. With them at zero the episode is the plain `residual` mode's bit for bit
+/// (the same states and rewards through a PickPlace grasp, the washout on); held for one agent
+/// step from a hover, a correction turns the body about its own axis at the rate it asks
+/// within a factor of two (the DOB's inner loop makes the attitude follow its q̈_des; 1.5–1.6×
+/// here: the tuned nominal inertia M_n,σ = 0.02 kg·m² is about 1.5× the body's with the arm,
+/// and the observer takes longer than one step to close the gap) and hardly about the other axis
+/// (< 20 % of it); names, the washout's state and validation follow.
+#[test]
+fn the_sigma_residual_turns_the_attitude_and_at_zero_changes_nothing() {
+    let mut plain = EnvConfig::new(TaskKind::PickPlace, ActionMode::Residual);
+    plain.actions.residual_washout = Some(1.0);
+    let mut cfg = plain.clone();
+    let scale = [4.0, 6.0];
+    cfg.actions.residual_sigma_scale = Some(scale);
+    let n = 3;
+    let (mut a, mut b) = (batch(plain.clone(), n, 5), batch(cfg.clone(), n, 5));
+    assert_eq!(a.spec().act_dim, 6);
+    assert_eq!(b.spec().act_dim, 8);
+    assert_eq!(&b.spec().action_names[6..], ["res_ddphi", "res_ddtheta"]);
+    let lp: Vec<&String> = b
+        .spec()
+        .obs_names
+        .iter()
+        .filter(|s| s.starts_with("lp_"))
+        .collect();
+    assert_eq!(lp.len(), 8);
+    assert_eq!(lp[6..], ["lp_res_ddphi", "lp_res_ddtheta"]);
+    let mut grasped = 0;
+    for _ in 0..400 {
+        a.step(&vec![0.0; 6 * n]).unwrap();
+        b.step(&vec![0.0; 8 * n]).unwrap();
+        for i in 0..n {
+            let (p, q) = (a.env(i).unwrap(), b.env(i).unwrap());
+            assert_eq!(p.sim().state(), q.sim().state());
+            assert_eq!(a.rewards()[i].to_bits(), b.rewards()[i].to_bits());
+            grasped += usize::from(a.info(i).unwrap().reward_terms.grasp > 0.0);
+        }
+    }
+    assert!(grasped > 0, "no env grasped its object in 8 s");
+
+    let mut hover = EnvConfig::new(TaskKind::Reach, ActionMode::Residual);
+    hover.reach.terminate_on_success = false;
+    hover.reach.start_at_goal = 1.0;
+    hover.actions.residual_sigma_scale = Some(scale);
+    for ch in 0..2 {
+        let (mut with, mut without) = (batch(hover.clone(), n, 9), batch(hover.clone(), n, 9));
+        for _ in 0..50 {
+            with.step(&vec![0.0; 8 * n]).unwrap();
+            without.step(&vec![0.0; 8 * n]).unwrap();
+        }
+        let mut act = vec![0.0f32; 8 * n];
+        for i in 0..n {
+            act[8 * i + 6 + ch] = 0.5;
+        }
+        with.step(&act).unwrap();
+        without.step(&vec![0.0; 8 * n]).unwrap();
+        let dt = with.spec().control_dt;
+        for i in 0..n {
+            let rate = |b: &Batch| b.env(i).unwrap().sim().state().qdot_paper();
+            let (p, q) = (rate(&with), rate(&without));
+            let want = 0.5 * scale[ch] * dt;
+            let (own, other) = (p[3 + ch] - q[3 + ch], p[4 - ch] - q[4 - ch]);
+            assert!(
+                own > 0.5 * want && own < 2.0 * want,
+                "channel {ch}: Euler rate {own} rad/s after one step, asked {want}"
+            );
+            assert!(
+                other.abs() < 0.2 * want,
+                "channel {ch}: the other axis {other}"
+            );
+        }
+    }
+
+    for (mode, s) in [
+        (ActionMode::Dob, [1.0, 1.0]),
+        (ActionMode::Residual, [0.0, 1.0]),
+        (ActionMode::Residual, [1.0, f64::NAN]),
+    ] {
+        let mut c = EnvConfig::new(TaskKind::Reach, mode);
+        c.actions.residual_sigma_scale = Some(s);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("actions.residual_sigma_scale"),
+            "{mode} {s:?}: {e}"
+        );
+    }
+}

@@ -373,24 +373,26 @@ impl DobController {
         dt: f64,
     ) -> DobOutput {
         let qdd = self.outer(q_meas, zeta_ref, dt);
-        self.inner_loops(model, q_meas, &qdd, dt)
+        self.inner_loops(model, q_meas, &qdd, None, dt)
     }
 
     /// [`DobController::step`] with `residual` added to the outer PD's q̈_des before the
-    /// inner loops (the `residual` action mode).
+    /// inner loops (the `residual` action mode), and `sigma_residual` (`[φ̈, θ̈]`, rad/s²),
+    /// if any, to the σ loop's after its PD.
     pub fn step_residual(
         &mut self,
         model: &Model,
         q_meas: &[f64; 8],
         zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
         residual: &[f64; 6],
+        sigma_residual: Option<&[f64; 2]>,
         dt: f64,
     ) -> DobOutput {
         let mut qdd = self.outer(q_meas, zeta_ref, dt);
         for (q, r) in qdd.iter_mut().zip(residual) {
             *q += r;
         }
-        self.inner_loops(model, q_meas, &qdd, dt)
+        self.inner_loops(model, q_meas, &qdd, sigma_residual, dt)
     }
 
     /// The velocity estimates' update and the outer PD of eq. (20).
@@ -428,28 +430,32 @@ impl DobController {
         for (ch, z) in self.zeta.iter_mut().zip(zeta) {
             ch.estimate_velocity(z, dt);
         }
-        self.inner_loops(model, q_meas, qdd_des_zeta, dt)
+        self.inner_loops(model, q_meas, qdd_des_zeta, None, dt)
     }
 
+    /// The ζ loops' DOBs from `qdd_des`, then the σ loop (with `sigma_residual` added after
+    /// its PD, if any) and the mixer.
     #[inline]
     fn inner_loops(
         &mut self,
         model: &Model,
         q_meas: &[f64; 8],
         qdd_des: &[f64; 6],
+        sigma_residual: Option<&[f64; 2]>,
         dt: f64,
     ) -> DobOutput {
         let mut tau_zeta = [0.0; 6];
         for ((tau, ch), qdd) in tau_zeta.iter_mut().zip(self.zeta.iter_mut()).zip(qdd_des) {
             *tau = ch.inner(*qdd, dt).0;
         }
-        let mut out = sigma_loop_and_mix(
+        let mut out = sigma_loop_with(
             &self.gains,
             &mut self.sigma,
             model,
             q_meas,
             &EulerTrig::of(q_meas),
             &tau_zeta,
+            sigma_residual,
             dt,
         );
         out.qdd_des_zeta = *qdd_des;
@@ -611,6 +617,23 @@ pub fn sigma_loop_and_mix(
     tau_zeta: &[f64; 6],
     dt: f64,
 ) -> DobOutput {
+    sigma_loop_with(gains, sigma, model, q_meas, trig, tau_zeta, None, dt)
+}
+
+/// [`sigma_loop_and_mix`] with `sigma_residual` (`[φ̈, θ̈]`, rad/s²), if any, added to the σ
+/// loop's desired accelerations after its PD (the `residual` mode's attitude channels).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn sigma_loop_with(
+    gains: &DobGains,
+    sigma: &mut [DobChannel; 2],
+    model: &Model,
+    q_meas: &[f64; 8],
+    trig: &EulerTrig,
+    tau_zeta: &[f64; 6],
+    sigma_residual: Option<&[f64; 2]>,
+    dt: f64,
+) -> DobOutput {
     let tau_zeta = *tau_zeta;
     // Eq. (17): σ_ref = (1/F_Z) [[cψ, sψ], [sψ, −cψ]] [F_X, F_Y].
     let (sps, cps) = trig.psi;
@@ -637,13 +660,17 @@ pub fn sigma_loop_and_mix(
     let mut tau_sigma = [0.0; 2];
     for k in 0..2 {
         let v = sigma[k].estimate_velocity(sigma_meas[k], dt);
-        let qdd = outer_pd(
+        let mut qdd = outer_pd(
             gains.kp_sigma[k],
             gains.kd_sigma[k],
             sigma_ref[k] - sigma_meas[k],
             -v,
             0.0,
         );
+        if let Some(r) = sigma_residual {
+            // σ = [θ, φ], the correction [φ̈, θ̈].
+            qdd += r[1 - k];
+        }
         tau_sigma[k] = sigma[k].inner(qdd, dt).0;
     }
     // Thrust and body torques.

@@ -125,8 +125,9 @@ impl Controller {
     }
 
     /// One call tracking `(ζ_ref, ζ̇_ref, ζ̈_ref)` with `residual` added to the DOB's ζ
-    /// desired accelerations ([`DobController::step_residual`]). FMRLC has no q̈_des to
-    /// correct and returns zero inputs here; validation rejects such configurations.
+    /// desired accelerations and `sigma_residual`, if any, to its σ loop's
+    /// ([`DobController::step_residual`]). FMRLC has no q̈_des to correct and returns zero
+    /// inputs here; validation rejects such configurations.
     #[inline]
     pub fn step_residual(
         &mut self,
@@ -134,10 +135,13 @@ impl Controller {
         q_meas: &[f64; 8],
         zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
         residual: &[f64; 6],
+        sigma_residual: Option<&[f64; 2]>,
         dt: f64,
     ) -> DobOutput {
         match self {
-            Controller::Dob(c) => c.step_residual(model, q_meas, zeta_ref, residual, dt),
+            Controller::Dob(c) => {
+                c.step_residual(model, q_meas, zeta_ref, residual, sigma_residual, dt)
+            }
             Controller::Fmrlc(_) => DobOutput::default(),
         }
     }

@@ -154,8 +154,10 @@ impl Env {
         if self.data.delay.is_empty() {
             return cmd;
         }
-        let out = std::mem::replace(&mut self.data.delay[self.data.delay_head], cmd);
-        self.data.delay_head = (self.data.delay_head + 1) % self.data.delay.len();
+        let head = self.data.delay_head as usize;
+        let out = std::mem::replace(&mut self.data.delay[head], cmd);
+        // The line is shorter than the largest delay's steps, far below u32::MAX.
+        self.data.delay_head = ((head + 1) % self.data.delay.len()) as u32;
         out
     }
 }

@@ -288,6 +288,16 @@ pub struct ActionScaling {
     /// Y. Default off.
     #[serde(default)]
     pub residual_heading_frame: bool,
+    /// `residual` mode: when set, two more action channels, `res_ddphi` and `res_ddtheta`:
+    /// corrections (rad/s² per unit action, `[φ̈, θ̈]`) added to the σ (attitude) loop's
+    /// desired roll and pitch accelerations, after its outer PD and before its DOB, as the six
+    /// ζ corrections are added to the ζ loops'. The ζ corrections reach the attitude only
+    /// through eq. (17)'s tilt reference and the σ loop's PD; these act on the body torque at
+    /// once — where a held or released object's reaction through the arm first shows (the
+    /// body's roll and sway after either event). They pass through `residual_washout` like the
+    /// others (observed as `lp_res_ddphi`, `lp_res_ddtheta` after the six). Default none.
+    #[serde(default)]
+    pub residual_sigma_scale: Option<[f64; 2]>,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -316,6 +326,7 @@ impl Default for ActionScaling {
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
             residual_washout: None,
             residual_heading_frame: false,
+            residual_sigma_scale: None,
         }
     }
 }
@@ -816,6 +827,20 @@ impl EnvConfig {
                 ));
             }
         }
+        if let Some(s) = self.actions.residual_sigma_scale {
+            for (k, v) in s.iter().enumerate() {
+                pos(&format!("actions.residual_sigma_scale[{k}]"), *v)?;
+            }
+            if self.action_mode != ActionMode::Residual {
+                return Err(Error::config(
+                    "actions.residual_sigma_scale",
+                    format!(
+                        "adds the `residual` mode's attitude channels; this env's action mode is `{}`",
+                        self.action_mode
+                    ),
+                ));
+            }
+        }
         if self.actions.residual_heading_frame && self.action_mode != ActionMode::Residual {
             return Err(Error::config(
                 "actions.residual_heading_frame",
@@ -915,4 +940,4 @@ pub const MAX_LATENCY: usize = 8;
 /// Largest input delay (s).
 pub const MAX_INPUT_DELAY_S: f64 = 0.1;
 /// Largest action dimension (6 + gripper).
-pub const MAX_ACT: usize = 7;
+pub const MAX_ACT: usize = 8;

@@ -151,7 +151,8 @@ impl EnvShared {
         let model = Arc::new(Model::new(config.plant.clone())?);
         // In `residual` mode the gripper follows the reference, as the DOB's does.
         let gripper = config.task.has_gripper() && config.action_mode != ActionMode::Residual;
-        let act_dim = 6 + usize::from(gripper);
+        let sigma = config.actions.residual_sigma_scale.is_some();
+        let act_dim = 6 + usize::from(gripper) + 2 * usize::from(sigma);
         let action_names: Vec<String> = match config.action_mode {
             ActionMode::Motor => ["F1", "F2", "F3", "F4", "tau1", "tau2"],
             ActionMode::Dob => ["ddX", "ddY", "ddZ", "ddpsi", "ddtheta1", "ddtheta2"],
@@ -168,6 +169,13 @@ impl EnvShared {
         .iter()
         .map(|s| s.to_string())
         .chain(gripper.then(|| "gripper".to_string()))
+        .chain(
+            sigma
+                .then_some(["res_ddphi", "res_ddtheta"])
+                .into_iter()
+                .flatten()
+                .map(str::to_string),
+        )
         .collect();
         let mut obs_names: Vec<String> = OBS_BASE_NAMES.iter().map(|s| s.to_string()).collect();
         obs_names.extend(action_names.iter().map(|a| format!("prev_{a}")));
@@ -265,7 +273,7 @@ pub(crate) struct EnvData {
     wind_gust: Vector3<f64>,
     /// Input delay line (oldest at `delay_head`); empty without a delay.
     delay: Vec<Inputs>,
-    delay_head: usize,
+    delay_head: u32,
     phys_step: u64,
     steps: u64,
     /// The previous action (f32: every action is clipped and rounded to f32 on the way in).
@@ -275,11 +283,15 @@ pub(crate) struct EnvData {
     /// `actions.residual_washout`'s low-pass of the correction (m/s², rad/s²; zero without it).
     #[serde(default)]
     res_lp: [f64; 6],
+    /// The same for `actions.residual_sigma_scale`'s two corrections (rad/s²).
+    #[serde(default)]
+    res_lp_sigma: [f64; 2],
     /// `observation.continuous_angles`' last observed `rx_err … rz_err` and `dpsi_goal_q`
     /// (rad; zero without it).
     #[serde(default)]
     angle_err: ([f64; 3], f64),
-    latency: usize,
+    /// Action latency (control steps, ≤ [`MAX_LATENCY`]).
+    latency: u32,
     /// The latency's action queue (f32, like `prev_action`).
     queue: [[f32; MAX_ACT]; MAX_LATENCY + 1],
     wind: Vector3<f64>,
@@ -287,7 +299,9 @@ pub(crate) struct EnvData {
     task: TaskState,
     success: bool,
     acc: Accum,
-    ref_action: [f64; MAX_ACT],
+    /// The reference action (unclipped; f32 like every action, whose clip to [−1, 1] it
+    /// commutes with). In `residual` mode its gripper entry is what the gripper follows.
+    ref_action: [f32; MAX_ACT],
 }
 
 impl Env {
@@ -346,6 +360,7 @@ impl Env {
                 prev_action: [0.0f32; MAX_ACT],
                 err_int: [0.0; 6],
                 res_lp: [0.0; 6],
+                res_lp_sigma: [0.0; 2],
                 angle_err: ([0.0; 3], 0.0),
                 latency: 0,
                 queue: [[0.0f32; MAX_ACT]; MAX_LATENCY + 1],
@@ -385,8 +400,8 @@ impl Env {
         if data.ctrl.kind() != kind {
             return bad("holds another controller than the configuration's");
         }
-        if data.latency > MAX_LATENCY
-            || (data.delay_head >= data.delay.len() && data.delay_head != 0)
+        if data.latency as usize > MAX_LATENCY
+            || (data.delay_head as usize >= data.delay.len() && data.delay_head != 0)
         {
             return bad("holds an input delay line out of range");
         }
@@ -468,7 +483,8 @@ impl Env {
         self.data.wind = plant.wind_force;
         self.data.gust = Vector3::zeros();
         self.data.noise_std = plant.noise_std;
-        self.data.latency = plant.latency;
+        // At most MAX_LATENCY (validated).
+        self.data.latency = plant.latency as u32;
 
         // Task: initial state and goals.
         let (x0, task) = TaskState::reset(cfg, &self.data.model, rng);
@@ -500,6 +516,7 @@ impl Env {
         self.data.prev_action = [0.0f32; MAX_ACT];
         self.data.err_int = [0.0; 6];
         self.data.res_lp = [0.0; 6];
+        self.data.res_lp_sigma = [0.0; 2];
         self.data.queue = [[0.0f32; MAX_ACT]; MAX_LATENCY + 1];
         self.data.task = task;
         let z0 = x0.q_paper();
@@ -722,9 +739,10 @@ impl Env {
         }
         // Action latency: the action applied now is the one given `latency` steps ago.
         let applied = if self.data.latency > 0 {
-            self.data.queue.copy_within(1..=self.data.latency, 0);
+            let latency = self.data.latency as usize;
+            self.data.queue.copy_within(1..=latency, 0);
             // Exact: `a` holds f32 values clipped to [−1, 1].
-            self.data.queue[self.data.latency] = a.map(|v| v as f32);
+            self.data.queue[latency] = a.map(|v| v as f32);
             self.data.queue[0].map(f64::from)
         } else {
             a
@@ -733,13 +751,25 @@ impl Env {
         let qdd: [f64; 6] = std::array::from_fn(|k| applied[k] * cfg.actions.acc_scale[k]);
         let mut residual: [f64; 6] =
             std::array::from_fn(|k| applied[k] * cfg.actions.residual_scale[k]);
+        // The σ corrections follow the six ζ ones in the action.
+        let mut sigma_residual = cfg
+            .actions
+            .residual_sigma_scale
+            .filter(|_| cfg.action_mode == ActionMode::Residual)
+            .map(|s| [applied[6] * s[0], applied[7] * s[1]]);
         if let (ActionMode::Residual, Some(tau)) = (cfg.action_mode, cfg.actions.residual_washout) {
             // Washout: y = x − lp, then lp ← lp + α (x − lp), α = 1 − e^(−Δt/τ).
             let alpha = -(-sh.spec.control_dt / tau).exp_m1();
-            for (r, lp) in residual.iter_mut().zip(self.data.res_lp.iter_mut()) {
-                let x = *r;
-                *r = x - *lp;
-                *lp += alpha * (x - *lp);
+            let washout = |r: &mut [f64], lp: &mut [f64]| {
+                for (r, lp) in r.iter_mut().zip(lp.iter_mut()) {
+                    let x = *r;
+                    *r = x - *lp;
+                    *lp += alpha * (x - *lp);
+                }
+            };
+            washout(&mut residual, &mut self.data.res_lp);
+            if let Some(r) = sigma_residual.as_mut() {
+                washout(r, &mut self.data.res_lp_sigma);
             }
         }
         if cfg.action_mode == ActionMode::Residual && cfg.actions.residual_heading_frame {
@@ -775,7 +805,7 @@ impl Env {
         }
         let gripper_closed = cfg.task.has_gripper()
             && if cfg.action_mode == ActionMode::Residual {
-                as_action(self.data.ref_action[6]) > 0.0
+                self.data.ref_action[6].clamp(-1.0, 1.0) > 0.0
             } else {
                 applied[6] > 0.0
             };
@@ -790,6 +820,7 @@ impl Env {
             motor,
             qdd,
             residual,
+            sigma_residual,
             gripper_closed,
             wind_on,
             diverged: false,
@@ -826,7 +857,14 @@ impl Env {
                 let r = self.data.inner.eval(t);
                 self.data
                     .ctrl
-                    .step_residual(model, &self.data.q_meas, &r, &plan.residual, dt)
+                    .step_residual(
+                        model,
+                        &self.data.q_meas,
+                        &r,
+                        &plan.residual,
+                        plan.sigma_residual.as_ref(),
+                        dt,
+                    )
                     .inputs
             }
         };
@@ -1136,8 +1174,10 @@ impl Env {
                     scale,
                     out,
                 ),
-                spec::Section::Washout(scale) => {
-                    for ((dst, lp), s) in out.iter_mut().zip(self.data.res_lp).zip(scale) {
+                spec::Section::Washout(scale, sigma) => {
+                    let lp = self.data.res_lp.iter().chain(&self.data.res_lp_sigma);
+                    let scale = scale.iter().chain(sigma.iter().flatten());
+                    for ((dst, lp), s) in out.iter_mut().zip(lp).zip(scale) {
                         *dst = (lp / s) as f32;
                     }
                 }
@@ -1169,7 +1209,7 @@ impl Env {
             } else {
                 0.0
             },
-            delay: d.latency as f64 * sh.spec.control_dt + d.delay.len() as f64 * sh.dt,
+            delay: f64::from(d.latency) * sh.spec.control_dt + d.delay.len() as f64 * sh.dt,
             force: force.into(),
             air: air.into(),
         }
@@ -1245,6 +1285,8 @@ struct StepPlan {
     qdd: [f64; 6],
     /// `residual` mode's correction.
     residual: [f64; 6],
+    /// `residual` mode's σ correction (`[φ̈, θ̈]`), with `actions.residual_sigma_scale`.
+    sigma_residual: Option<[f64; 2]>,
     gripper_closed: bool,
     wind_on: bool,
     diverged: bool,

@@ -65,8 +65,9 @@ impl Env {
         let q = self.data.q_meas;
         let t = self.time();
         let mut ctrl = self.data.ctrl.clone();
-        let qdd: [f64; 6] =
-            std::array::from_fn(|k| self.data.ref_action[k] * sh.config.actions.acc_scale[k]);
+        let qdd: [f64; 6] = std::array::from_fn(|k| {
+            f64::from(self.data.ref_action[k]) * sh.config.actions.acc_scale[k]
+        });
         let (inner_call_ns, inner_calls) = match sh.config.action_mode {
             ActionMode::Motor => (0.0, 0),
             ActionMode::Dob => (
@@ -94,13 +95,15 @@ impl Env {
     }
 
     /// The analytic reference policy's action in this env's action mode, computed from the
-    /// same measured state the agent sees, at the current step boundary.
+    /// same measured state the agent sees, at the current step boundary (in `residual` mode
+    /// zero: the DOB alone).
     pub fn reference_action(&self, out: &mut [f32]) {
+        let residual = self.shared.config.action_mode == ActionMode::Residual;
         for (dst, src) in out
             .iter_mut()
             .zip(self.data.ref_action.iter().take(self.shared.spec.act_dim))
         {
-            *dst = src.clamp(-1.0, 1.0) as f32;
+            *dst = if residual { 0.0 } else { src.clamp(-1.0, 1.0) };
         }
     }
 
@@ -156,7 +159,7 @@ impl Env {
         if cfg.task.has_gripper() {
             a[6] = self.data.task.reference_gripper();
         }
-        self.data.ref_action = a;
+        self.data.ref_action = a.map(|v| v as f32);
     }
 
     /// The `setpoint`-mode reference action at the current step boundary: the IK of the

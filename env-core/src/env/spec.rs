@@ -503,8 +503,9 @@ pub(super) enum Section {
     /// `observation.dob_disturbance`: [`DISTURBANCE_ENTRIES`].
     Disturbance([f64; 2]),
     /// `actions.residual_washout`: the washout's low-pass state of the six ζ corrections,
-    /// `lp_<action>` per unit of `residual_scale`.
-    Washout([f64; 6]),
+    /// `lp_<action>` per unit of `residual_scale`, then with `residual_sigma_scale` that of the
+    /// two σ corrections per unit of it.
+    Washout([f64; 6], Option<[f64; 2]>),
     /// `observation.privileged`: [`PRIVILEGED_ENTRIES`].
     Privileged,
 }
@@ -522,9 +523,9 @@ impl Section {
                 heading: o.heading_frame,
             }),
             o.dob_disturbance.map(Section::Disturbance),
-            cfg.actions
-                .residual_washout
-                .map(|_| Section::Washout(cfg.actions.residual_scale)),
+            cfg.actions.residual_washout.map(|_| {
+                Section::Washout(cfg.actions.residual_scale, cfg.actions.residual_sigma_scale)
+            }),
             o.privileged.then_some(Section::Privileged),
         ]
         .into_iter()
@@ -540,13 +541,13 @@ impl Section {
             }
             Section::Integral { .. } => INTEGRAL_ENTRIES.len(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.len(),
-            Section::Washout(_) => 6,
+            Section::Washout(_, sigma) => 6 + 2 * usize::from(sigma.is_some()),
             Section::Privileged => PRIVILEGED_ENTRIES.len(),
         }
     }
 
-    /// The names of the section's entries (`action_names`: the env's actions, whose first six
-    /// the washout names).
+    /// The names of the section's entries (`action_names`: the env's actions, whose
+    /// corrections the washout names).
     pub(super) fn names(self, action_names: &[String]) -> Vec<String> {
         let names: Vec<String> = match self {
             Section::Fine(_) => FINE_ERROR_ENTRIES
@@ -567,7 +568,7 @@ impl Section {
                 })
                 .collect(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()).collect(),
-            Section::Washout(_) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
+            Section::Washout(..) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
             Section::Privileged => PRIVILEGED_ENTRIES.iter().map(|n| n.to_string()).collect(),
         };
         names.into_iter().take(self.len()).collect()
