@@ -71,7 +71,12 @@ for i in range(N):
     rows.append((i, g0))
 lag = list(range(-2, 40, 2))
 print(EVENT, "step median", np.median([g for _, g in rows]))
-hdr = "lag  pos_mm " + " ".join(f"{c[1:-7]:>8}" for c in ch) + " | act " + " ".join(f"a{j}".rjust(6) for j in range(6))
+hdr = (
+    "lag  pos_mm "
+    + " ".join(f"{c[1:-7]:>8}" for c in ch)
+    + " | act "
+    + " ".join(f"a{j}".rjust(6) for j in range(act.shape[-1]))
+)
 print(hdr)
 for L in lag:
     e = np.array([raw[g0 + L, i, [ix[c] for c in ch]] for i, g0 in rows if g0 + L < T])
