@@ -979,6 +979,54 @@ fn privileged_state_offsets_show_the_measurement_error() {
     assert!((0.1..0.6).contains(&noisy), "{noisy}");
 }
 
+/// `randomization.noise_scale` scales the sensor noise as a whole, its bias (`noise.mean`) as
+/// well as its spread, as the benchmark's `noise_scale` sweep does: at 0 every observation is
+/// the noise-free env's, bit for bit; a pure bias shows in the state offsets times the scale.
+#[test]
+fn the_noise_scale_scales_the_bias_and_the_spread() {
+    let run = |enabled: bool, std: f64, scale: f64| -> Vec<f32> {
+        let mut cfg = EnvConfig::new(TaskKind::Reach, ActionMode::Setpoint);
+        cfg.observation.privileged = true;
+        cfg.noise.enabled = enabled;
+        cfg.noise.mean = 0.004;
+        cfg.noise.std = std;
+        cfg.randomization.noise_scale = [scale, scale];
+        let mut b = batch(cfg, 1, 2);
+        let mut out = Vec::new();
+        for _ in 0..100 {
+            let act = b.reference_actions().to_vec();
+            b.step(&act).unwrap();
+            out.extend_from_slice(b.observations());
+        }
+        out
+    };
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let quiet = run(false, 0.005, 1.0);
+    assert_eq!(bits(&run(true, 0.005, 0.0)), bits(&quiet));
+    assert_ne!(bits(&run(true, 0.005, 1.0)), bits(&quiet));
+    // The position offsets (privileged entries 0-2, tanh(offset / 2 cm), the truth minus the
+    // measurement) of the last step.
+    let d = quiet.len() / 100;
+    let offsets = |o: &[f32]| -> Vec<f64> {
+        let last = &o[o.len() - d..];
+        last[d - 31..d - 28]
+            .iter()
+            .map(|v| f64::from(*v).atanh() * 0.02)
+            .collect()
+    };
+    let base = offsets(&quiet);
+    for scale in [1.0, 2.5] {
+        let biased = offsets(&run(true, 0.0, scale));
+        for (b, q) in biased.iter().zip(&base) {
+            assert!(
+                (b - q + 0.004 * scale).abs() < 1e-4,
+                "scale {scale}: offset {b} against {q} - {}",
+                0.004 * scale
+            );
+        }
+    }
+}
+
 /// `observation.continuous_angles`: while the body turns through the goal's antipode in yaw,
 /// `dpsi_goal_q` follows the turn past ±π where the principal value jumps by 2π, and the
 /// rotation-vector error never flips; both name the plain env's errors (the same turn modulo

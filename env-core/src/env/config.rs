@@ -96,7 +96,8 @@ pub struct Randomization {
     pub gust_std: f64,
     /// Correlation time of the gusts (s).
     pub gust_time_constant: f64,
-    /// Scale of the sensor noise standard deviation.
+    /// Scale of the sensor noise: of its mean (the bias) and its standard deviation alike, as
+    /// the benchmark's `noise_scale` sweep scales it (0: a noise-free sensor).
     pub noise_scale: [f64; 2],
     /// Action latency range, in control steps (inclusive, at most 8).
     pub latency_steps: [u32; 2],

@@ -255,7 +255,9 @@ pub(crate) struct EnvData {
     task_rng: Rng,
     /// Payload, wind and delay draws (a domain of their own: they never shift the episodes).
     dist_rng: Rng,
-    noise_std: f64,
+    /// This episode's sensor-noise scale (0 without noise): of the noise's mean and its
+    /// standard deviation alike.
+    noise_scale: f64,
     /// The latest physics-rate measurement (what the 1 kHz loops see).
     q_meas: [f64; 8],
     /// The measurement over the last control period (the least-squares line through its
@@ -345,7 +347,7 @@ impl Env {
                 noise_rng: Rng::derive(seed, 2 * index, stream.episode_domain()),
                 task_rng: Rng::derive(seed, 2 * index + 1, stream.episode_domain()),
                 dist_rng: Rng::derive(seed, 2 * index, stream.disturbance_domain()),
-                noise_std: 0.0,
+                noise_scale: 0.0,
                 q_meas: q0,
                 q_obs: q0,
                 v_obs: [0.0; 8],
@@ -482,7 +484,7 @@ impl Env {
         self.data.model = plant.model;
         self.data.wind = plant.wind_force;
         self.data.gust = Vector3::zeros();
-        self.data.noise_std = plant.noise_std;
+        self.data.noise_scale = plant.noise_scale;
         // At most MAX_LATENCY (validated).
         self.data.latency = plant.latency as u32;
 
@@ -562,10 +564,14 @@ impl Env {
 
     fn measure(&mut self) -> [f64; 8] {
         let mut q = self.data.sim.state().q_paper();
-        if self.data.noise_std > 0.0 || self.shared.config.noise.enabled {
-            let mean = self.shared.config.noise.mean;
+        let noise = &self.shared.config.noise;
+        if noise.enabled {
+            // The scale multiplies the bias and the spread alike (a scale of exactly 1, the
+            // default, leaves both as configured, bit for bit).
+            let s = self.data.noise_scale;
+            let (mean, std) = (noise.mean * s, noise.std * s);
             for v in q.iter_mut() {
-                *v += mean + self.data.noise_std * self.data.noise_rng.normal();
+                *v += mean + std * self.data.noise_rng.normal();
             }
         }
         q

@@ -23,8 +23,8 @@ pub(super) struct PlantDraw {
     pub model: Arc<Model>,
     /// Constant wind force (N, world frame, horizontal).
     pub wind_force: Vector3<f64>,
-    /// Measurement noise standard deviation (0 without noise).
-    pub noise_std: f64,
+    /// Sensor-noise scale, of its mean and standard deviation alike (0 without noise).
+    pub noise_scale: f64,
     /// Action latency (control steps).
     pub latency: usize,
 }
@@ -58,8 +58,8 @@ pub(super) fn draw_plant(
     } else {
         Vector3::zeros()
     };
-    let noise_std = if cfg.noise.enabled {
-        cfg.noise.std * draw(rng, r.noise_scale)
+    let noise_scale = if cfg.noise.enabled {
+        draw(rng, r.noise_scale)
     } else {
         0.0
     };
@@ -72,7 +72,7 @@ pub(super) fn draw_plant(
     Ok(PlantDraw {
         model,
         wind_force,
-        noise_std,
+        noise_scale,
         latency,
     })
 }
