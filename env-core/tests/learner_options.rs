@@ -1007,9 +1007,10 @@ fn the_noise_scale_scales_the_bias_and_the_spread() {
     // The position offsets (privileged entries 0-2, tanh(offset / 2 cm), the truth minus the
     // measurement) of the last step.
     let d = quiet.len() / 100;
+    let first = d - quadmanip_core::env::PRIVILEGED_ENTRIES.len();
     let offsets = |o: &[f32]| -> Vec<f64> {
         let last = &o[o.len() - d..];
-        last[d - 31..d - 28]
+        last[first..first + 3]
             .iter()
             .map(|v| f64::from(*v).atanh() * 0.02)
             .collect()
