@@ -1223,3 +1223,122 @@ fn the_sigma_residual_turns_the_attitude_and_at_zero_changes_nothing() {
         );
     }
 }
+
+/// `actions.residual_gate = [open, fade]`: the correction reaches the DOB only around the
+/// task's payload events. The gate the policy sees (`res_gate`, last) is 0 until the pick,
+/// 1 from it for `open` s, then a half cosine down to 0 over `fade` s, and again so from the
+/// release. With `fade = 0` the gated env under a held correction is, bit for bit, the plain
+/// env given that correction while the gate is open and none elsewhere. A saved state
+/// carries the event; other modes and tasks without events refuse the option.
+#[test]
+fn the_residual_gate_opens_at_the_payload_events_and_closes_after() {
+    let mut plain = EnvConfig::new(TaskKind::Track, ActionMode::Residual);
+    plain.track.scenario.pick_time = 1.0;
+    plain.track.scenario.release_time = 3.0;
+    let (open, fade) = (0.5, 0.4);
+    let gated = |fade: f64| {
+        let mut c = plain.clone();
+        c.actions.residual_gate = Some([open, fade]);
+        c
+    };
+    let (mut a, mut b) = (batch(plain.clone(), 1, 3), batch(gated(0.0), 1, 3));
+    let mut zero = batch(plain.clone(), 1, 3);
+    let (da, db) = (a.spec().obs_dim, b.spec().obs_dim);
+    assert_eq!(db, da + 1);
+    assert_eq!(b.spec().obs_names[da], "res_gate");
+    assert_eq!((b.spec().obs_low[da], b.spec().obs_high[da]), (0.0, 1.0));
+    let dt = b.spec().control_dt;
+    let steps = (4.0 / dt).round() as usize;
+    let held = [0.3f32, -0.2, 0.4, 0.1, -0.5, 0.2];
+    let mut open_steps = 0;
+    for k in 0..steps {
+        let g = b.observations()[da];
+        assert!(g == 0.0 || g == 1.0, "step {k}: gate {g} without a fade");
+        open_steps += usize::from(g == 1.0);
+        b.step(&held).unwrap();
+        a.step(&if g == 1.0 { held } else { [0.0; 6] }).unwrap();
+        zero.step(&[0.0; 6]).unwrap();
+        let (p, q) = (a.env(0).unwrap(), b.env(0).unwrap());
+        assert_eq!(p.sim().state(), q.sim().state(), "step {k}");
+    }
+    // Open for `open` after each of the two events (to a step).
+    let per_event = open / dt;
+    assert!(
+        (open_steps as f64 - 2.0 * per_event).abs() <= 2.0,
+        "{open_steps} open steps"
+    );
+    // The held correction moved the plant: the gate does pass it.
+    let (p, z) = (a.env(0).unwrap(), zero.env(0).unwrap());
+    assert_eq!(p.time(), z.time());
+    assert_ne!(p.sim().state(), z.sim().state());
+
+    // With a fade: the observed gate against time since the first open step.
+    let mut c = batch(gated(fade), 1, 3);
+    let (mut first, mut saved, mut trace) = (None, None, Vec::new());
+    for _ in 0..steps {
+        let t = c.env(0).unwrap().time();
+        let g = f64::from(c.observations()[da]);
+        if g > 0.0 && first.is_none() {
+            first = Some(t);
+        }
+        match first {
+            None => assert_eq!(g, 0.0, "t {t}: open before the pick"),
+            Some(t0) if t < 2.5 => {
+                let s = t - t0;
+                let want = if s <= open + 1e-9 {
+                    1.0
+                } else if s >= open + fade - 1e-9 {
+                    0.0
+                } else {
+                    0.5 * (1.0 + (std::f64::consts::PI * (s - open) / fade).cos())
+                };
+                assert!((g - want).abs() < 1e-6, "t {t}: gate {g} vs {want}");
+            }
+            Some(_) => {}
+        }
+        if (t - 1.7).abs() < 1e-9 {
+            saved = Some(c.state());
+        }
+        trace.push((t, g));
+        c.step(&held).unwrap();
+    }
+    let t0 = first.unwrap();
+    assert!((t0 - 1.0).abs() <= dt + 1e-9, "opened at {t0}");
+    // Reopened at the release, 2 s later, to the step.
+    let reopen = trace
+        .iter()
+        .find(|(t, g)| *t > 2.5 && *g == 1.0)
+        .map(|(t, _)| *t)
+        .unwrap();
+    assert!((reopen - t0 - 2.0).abs() < 1e-9, "reopened at {reopen}");
+    // A saved state (1.7 s: after the pick's window, before the release) carries the event.
+    let mut d = Batch::from_state(&saved.unwrap(), None).unwrap();
+    let mut e = batch(gated(fade), 1, 3);
+    while e.env(0).unwrap().time() < 1.7 - 1e-9 {
+        e.step(&held).unwrap();
+    }
+    for _ in 0..80 {
+        assert_eq!(d.observations(), e.observations());
+        d.step(&held).unwrap();
+        e.step(&held).unwrap();
+    }
+    assert!(d.observations()[da] > 0.0);
+
+    // Refused outside `residual` mode, on tasks without events, and for bad times.
+    let cases = [
+        (TaskKind::Track, ActionMode::Dob, [0.5, 0.5]),
+        (TaskKind::Reach, ActionMode::Residual, [0.5, 0.5]),
+        (TaskKind::Track, ActionMode::Residual, [-0.1, 0.5]),
+        (TaskKind::Track, ActionMode::Residual, [0.0, 0.0]),
+        (TaskKind::PickPlace, ActionMode::Residual, [f64::NAN, 0.5]),
+    ];
+    for (task, mode, g) in cases {
+        let mut c = EnvConfig::new(task, mode);
+        c.actions.residual_gate = Some(g);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("actions.residual_gate"),
+            "{task} {mode} {g:?}: {e}"
+        );
+    }
+}

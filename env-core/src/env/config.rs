@@ -299,6 +299,17 @@ pub struct ActionScaling {
     /// others (observed as `lp_res_ddphi`, `lp_res_ddtheta` after the six). Default none.
     #[serde(default)]
     pub residual_sigma_scale: Option<[f64; 2]>,
+    /// `residual` mode: when set, `[open, fade]` (s): the correction acts only around the
+    /// task's payload events — the object grasped or released (`PickPlace-v1`), the schedule's
+    /// pick and release (`Track-v1`), events the system commands itself. From each event it
+    /// passes whole for `open` seconds, then falls to zero over `fade` along a half cosine,
+    /// and it is zero before the first event: between the events the DOB alone holds the
+    /// set points, so that no learned correction can leave an offset where the task's
+    /// steady state is measured. Applied after `residual_washout` and the heading frame,
+    /// to the σ corrections as to the ζ ones; the gate of the coming step is observed last
+    /// but `observation.privileged` as `res_gate` ∈ [0, 1]. Default none.
+    #[serde(default)]
+    pub residual_gate: Option<[f64; 2]>,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -326,6 +337,7 @@ impl Default for ActionScaling {
             motor_gravity_feedforward: false,
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
             residual_washout: None,
+            residual_gate: None,
             residual_heading_frame: false,
             residual_sigma_scale: None,
         }
@@ -824,6 +836,37 @@ impl EnvConfig {
                     format!(
                         "filters the `residual` mode's correction; this env's action mode is `{}`",
                         self.action_mode
+                    ),
+                ));
+            }
+        }
+        if let Some([open, fade]) = self.actions.residual_gate {
+            let field = "actions.residual_gate";
+            if !(open.is_finite() && open >= 0.0 && fade.is_finite() && fade >= 0.0)
+                || open + fade <= 0.0
+            {
+                return Err(Error::config(
+                    field,
+                    format!(
+                        "needs [open, fade] in s, finite, >= 0, not both 0; got [{open}, {fade}]"
+                    ),
+                ));
+            }
+            if self.action_mode != ActionMode::Residual {
+                return Err(Error::config(
+                    field,
+                    format!(
+                        "gates the `residual` mode's correction; this env's action mode is `{}`",
+                        self.action_mode
+                    ),
+                ));
+            }
+            if !matches!(self.task, TaskKind::PickPlace | TaskKind::Track) {
+                return Err(Error::config(
+                    field,
+                    format!(
+                        "opens at the task's payload events, and {} has none",
+                        self.task.id()
                     ),
                 ));
             }

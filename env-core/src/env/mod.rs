@@ -294,6 +294,10 @@ pub(crate) struct EnvData {
     angle_err: ([f64; 3], f64),
     /// Action latency (control steps, ≤ [`MAX_LATENCY`]).
     latency: u32,
+    /// One past the physics step of the task's latest payload event (grasp, release, the
+    /// schedule's pick or release); 0 before the first. What `actions.residual_gate` opens at.
+    #[serde(default)]
+    event_step: u32,
     /// The latency's action queue (f32, like `prev_action`).
     queue: [[f32; MAX_ACT]; MAX_LATENCY + 1],
     wind: Vector3<f64>,
@@ -365,6 +369,7 @@ impl Env {
                 res_lp_sigma: [0.0; 2],
                 angle_err: ([0.0; 3], 0.0),
                 latency: 0,
+                event_step: 0,
                 queue: [[0.0f32; MAX_ACT]; MAX_LATENCY + 1],
                 wind: Vector3::zeros(),
                 gust: Vector3::zeros(),
@@ -460,6 +465,32 @@ impl Env {
         self.data.task_payload > 0.0
     }
 
+    /// Records a payload event at the current physics step (for `actions.residual_gate`).
+    fn mark_event(&mut self) {
+        self.data.event_step = u32::try_from(self.data.phys_step + 1).unwrap_or(u32::MAX);
+    }
+
+    /// `actions.residual_gate = [open, fade]`: the factor on the `residual` correction at
+    /// the current time — 1 up to `open` s after the latest payload event, then a half cosine
+    /// down to 0 over `fade` s; 0 before the first event (1 without the option).
+    fn residual_gate(&self) -> f64 {
+        let Some([open, fade]) = self.shared.config.actions.residual_gate else {
+            return 1.0;
+        };
+        if self.data.event_step == 0 {
+            return 0.0;
+        }
+        let since =
+            (self.data.phys_step + 1 - u64::from(self.data.event_step)) as f64 * self.shared.dt;
+        if since <= open {
+            1.0
+        } else if since >= open + fade {
+            0.0
+        } else {
+            0.5 * (1.0 + (std::f64::consts::PI * (since - open) / fade).cos())
+        }
+    }
+
     /// Holds `kg` of the task's object (0 releases it); the extra payload stays.
     fn set_task_payload(&mut self, kg: f64) {
         self.data.task_payload = kg;
@@ -518,6 +549,7 @@ impl Env {
         self.data.prev_action = [0.0f32; MAX_ACT];
         self.data.err_int = [0.0; 6];
         self.data.res_lp = [0.0; 6];
+        self.data.event_step = 0;
         self.data.res_lp_sigma = [0.0; 2];
         self.data.queue = [[0.0f32; MAX_ACT]; MAX_LATENCY + 1];
         self.data.task = task;
@@ -587,6 +619,7 @@ impl Env {
             .after_physics_step(k, schedule, &mut self.data.planner)
         {
             self.set_task_payload(kg);
+            self.mark_event();
         }
     }
 
@@ -784,6 +817,15 @@ impl Env {
             [residual[0], residual[1]] =
                 spec::Heading::of(self.data.q_obs[5]).to_world([residual[0], residual[1]]);
         }
+        if cfg.action_mode == ActionMode::Residual && cfg.actions.residual_gate.is_some() {
+            let g = self.residual_gate();
+            for r in residual
+                .iter_mut()
+                .chain(sigma_residual.iter_mut().flatten())
+            {
+                *r *= g;
+            }
+        }
         // `residual` mode sets the reference's set point exactly as a `setpoint`-mode agent
         // acting with the reference action (clipped, in f32) would.
         let set_by = match cfg.action_mode {
@@ -978,6 +1020,7 @@ impl Env {
         termination = termination.or(ev.termination);
         if let Some(kg) = ev.payload {
             self.set_task_payload(kg);
+            self.mark_event();
         }
         let goal = self.goal();
         let pos_err = (ee.pos - goal.pos).norm();
@@ -1187,6 +1230,7 @@ impl Env {
                         *dst = (lp / s) as f32;
                     }
                 }
+                spec::Section::Gate => out[0] = self.residual_gate() as f32,
                 spec::Section::Privileged => self.privileged().write(out),
             }
             end += n;

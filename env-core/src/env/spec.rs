@@ -472,6 +472,9 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             high.extend([reach, reach, speed, speed]);
             low.extend(std::iter::repeat_n(-1.0, n - 4));
             high.extend(std::iter::repeat_n(1.0, n - 4));
+        } else if let Section::Gate = section {
+            low.push(0.0);
+            high.push(1.0);
         } else {
             // Every other section is squashed or scaled into [−1, 1].
             low.extend(std::iter::repeat_n(-1.0, n));
@@ -506,6 +509,8 @@ pub(super) enum Section {
     /// `lp_<action>` per unit of `residual_scale`, then with `residual_sigma_scale` that of the
     /// two σ corrections per unit of it.
     Washout([f64; 6], Option<[f64; 2]>),
+    /// `actions.residual_gate`: the gate of the coming step, `res_gate` ∈ [0, 1].
+    Gate,
     /// `observation.privileged`: [`PRIVILEGED_ENTRIES`].
     Privileged,
 }
@@ -526,6 +531,7 @@ impl Section {
             cfg.actions.residual_washout.map(|_| {
                 Section::Washout(cfg.actions.residual_scale, cfg.actions.residual_sigma_scale)
             }),
+            cfg.actions.residual_gate.map(|_| Section::Gate),
             o.privileged.then_some(Section::Privileged),
         ]
         .into_iter()
@@ -542,6 +548,7 @@ impl Section {
             Section::Integral { .. } => INTEGRAL_ENTRIES.len(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.len(),
             Section::Washout(_, sigma) => 6 + 2 * usize::from(sigma.is_some()),
+            Section::Gate => 1,
             Section::Privileged => PRIVILEGED_ENTRIES.len(),
         }
     }
@@ -569,6 +576,7 @@ impl Section {
                 .collect(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()).collect(),
             Section::Washout(..) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
+            Section::Gate => vec!["res_gate".to_string()],
             Section::Privileged => PRIVILEGED_ENTRIES.iter().map(|n| n.to_string()).collect(),
         };
         names.into_iter().take(self.len()).collect()
