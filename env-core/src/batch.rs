@@ -102,7 +102,7 @@ pub const MAX_ENVS: usize = 1 << 20;
 /// The first bytes of [`Batch::state`].
 const STATE_MAGIC: &[u8; 8] = b"QMSTATE\0";
 /// The layout of [`Batch::state`]'s payload: bumped whenever what it holds changes.
-const STATE_FORMAT: u32 = 4;
+const STATE_FORMAT: u32 = 5;
 
 /// What [`Batch::state`] holds (postcard-encoded after the magic, format and checksum).
 #[derive(Serialize, Deserialize)]
