@@ -1342,3 +1342,114 @@ fn the_residual_gate_opens_at_the_payload_events_and_closes_after() {
         );
     }
 }
+
+/// `observation.gripper_countdown` on `PickPlace-v1`: `grip_countdown` is 1 until the
+/// measured end-effector settles within 75 % of the grasp tolerances, then falls linearly to
+/// 0 over `pick_place.reference_settle_time`, the grasp follows, and it is 1 again until the
+/// wait at the place pose, which ends with the release. With
+/// `actions.residual_gate_countdown` the gate (`res_gate`, just before it) opens at the
+/// countdown's start instead of at the grasp, and stays open through the grasp. Refused
+/// where there is no gripper, and without the gate.
+#[test]
+fn the_gripper_countdown_leads_to_the_grasp_and_the_release_and_opens_the_gate() {
+    let mut cfg = EnvConfig::new(TaskKind::PickPlace, ActionMode::Residual);
+    cfg.pick_place.reference_settle_time = 0.4;
+    cfg.pick_place.carry_delay = 1.0;
+    cfg.actions.residual_gate = Some([0.5, 0.5]);
+    cfg.observation.gripper_countdown = true;
+    let mut lead = cfg.clone();
+    lead.actions.residual_gate_countdown = true;
+    let (mut b, mut l) = (batch(cfg.clone(), 1, 5), batch(lead, 1, 5));
+    let d = b.spec().obs_dim;
+    assert_eq!(b.spec().obs_names[d - 2..], ["res_gate", "grip_countdown"]);
+    assert_eq!(
+        (b.spec().obs_low[d - 1], b.spec().obs_high[d - 1]),
+        (0.0, 1.0)
+    );
+    let dt = b.spec().control_dt;
+    let settle = cfg.pick_place.reference_settle_time;
+    let zero = [0.0f32; 6];
+    // (time, countdown, gate without the lead, gate with it, held)
+    let mut trace = Vec::new();
+    for _ in 0..(25.0 / dt) as usize {
+        let (o, p) = (b.observations(), l.observations());
+        assert_eq!(
+            o[..d - 2],
+            p[..d - 2],
+            "a zero correction is gated the same"
+        );
+        let env = b.env(0).unwrap();
+        trace.push((env.time(), o[d - 1], o[d - 2], p[d - 2], env.payload_held()));
+        b.step(&zero).unwrap();
+        l.step(&zero).unwrap();
+    }
+    let grasp = trace.iter().position(|r| r.4).expect("grasped");
+    let release = grasp + trace[grasp..].iter().position(|r| !r.4).expect("released");
+    for (event, from) in [(grasp, 0), (release, grasp)] {
+        // The countdown's last start before the event: the step before it reads 1 and the
+        // countdown falls from there, by dt / settle a step, to the event.
+        let start = (from..event)
+            .rev()
+            .find(|&k| trace[k].1 == 1.0)
+            .expect("a countdown");
+        let steps = event - start;
+        assert!(
+            (steps as f64 - settle / dt).abs() <= 2.0,
+            "event {event}: countdown of {steps} steps"
+        );
+        for k in start..event {
+            let want = (1.0 - (trace[k].0 - trace[start].0) / settle).max(0.0);
+            assert!(
+                (f64::from(trace[k].1) - want).abs() < 1e-5,
+                "step {k}: countdown {} against {want}",
+                trace[k].1
+            );
+            // With the lead the gate is open from the countdown's start on.
+            assert_eq!(trace[k].3, 1.0, "step {k}: the lead gate is closed");
+        }
+        if event == grasp {
+            assert!(
+                trace[..grasp].iter().all(|r| r.2 == 0.0),
+                "opened before the grasp"
+            );
+        }
+        assert_eq!(trace[event].2, 1.0, "the gate opens at the event");
+        assert_eq!(trace[event].1, 1.0, "the countdown is over at the event");
+    }
+    // Before the first countdown both gates are shut; the lead gate opens at its start (the
+    // approach may break a countdown off and start another: the gate then closes only as
+    // after an event, `open` s later).
+    let first = trace.iter().position(|r| r.3 > 0.0).unwrap();
+    assert!(first < grasp);
+    assert!(trace[..first].iter().all(|r| r.1 == 1.0 && r.2 == 0.0));
+    assert!(
+        trace[first].1 == 1.0 && trace[first + 1].1 < 1.0,
+        "step {first}"
+    );
+    let open_steps = (0.5 / dt).round() as usize;
+    for k in first..grasp {
+        if trace[k].1 < 1.0 {
+            let until = (k + open_steps).min(grasp);
+            assert!(
+                trace[k..until].iter().all(|r| r.3 == 1.0),
+                "closed early after {k}"
+            );
+        }
+    }
+    // Refused where there is no gripper, and the lead without a gate.
+    for task in [TaskKind::Reach, TaskKind::Track] {
+        let mut c = EnvConfig::new(task, ActionMode::Residual);
+        c.observation.gripper_countdown = true;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("observation.gripper_countdown"), "{task}: {e}");
+        c.observation.gripper_countdown = false;
+        c.actions.residual_gate = Some([0.5, 0.5]);
+        c.actions.residual_gate_countdown = true;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("actions.residual_gate"), "{task}: {e}");
+    }
+    let mut c = EnvConfig::new(TaskKind::PickPlace, ActionMode::Residual);
+    c.actions.residual_gate_countdown = true;
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("actions.residual_gate_countdown"), "{e}");
+}
