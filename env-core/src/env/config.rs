@@ -310,15 +310,6 @@ pub struct ActionScaling {
     /// but `observation.privileged` as `res_gate` ∈ [0, 1]. Default none.
     #[serde(default)]
     pub residual_gate: Option<[f64; 2]>,
-    /// `residual` mode with `residual_gate` on `PickPlace-v1`: the gate opens as well while
-    /// the reference waits out `pick_place.reference_settle_time` before it closes or opens
-    /// the gripper (the countdown of `observation.gripper_countdown`): every step of the
-    /// countdown counts as an event, so the gate is whole from the countdown's start through
-    /// the grasp or release, and closes as after an event if the wait is broken off. A
-    /// correction can then prepare the grasp and the release it knows are coming, which it
-    /// cannot while the gate opens only at them. Default off.
-    #[serde(default)]
-    pub residual_gate_countdown: bool,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -347,7 +338,6 @@ impl Default for ActionScaling {
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
             residual_washout: None,
             residual_gate: None,
-            residual_gate_countdown: false,
             residual_heading_frame: false,
             residual_sigma_scale: None,
         }
@@ -498,13 +488,6 @@ pub struct ObservationConfig {
     /// flips with them. The entries' bounds become ±2π. Default off.
     #[serde(default)]
     pub continuous_angles: bool,
-    /// `PickPlace-v1`: appends `grip_countdown` ∈ [0, 1], the time left before the reference
-    /// closes (opens) the gripper as a fraction of `pick_place.reference_settle_time`: it
-    /// falls from 1 to 0 while the measured end-effector waits within 75 % of the grasp
-    /// (place) tolerances, and is 1 while the reference is not counting down. The system
-    /// commands its gripper itself, so this is its own plan, not a measurement. Default off.
-    #[serde(default)]
-    pub gripper_countdown: bool,
     /// Appends, last, what the agent cannot observe and a critic may be given (asymmetric
     /// actor-critic; [`PRIVILEGED_ENTRIES`](super::PRIVILEGED_ENTRIES), named `priv_*`): the
     /// true state's offset from the observed one, the rotors' actual thrusts, the payload
@@ -888,24 +871,6 @@ impl EnvConfig {
                 ));
             }
         }
-        if self.actions.residual_gate_countdown {
-            let field = "actions.residual_gate_countdown";
-            if self.actions.residual_gate.is_none() {
-                return Err(Error::config(
-                    field,
-                    "opens `actions.residual_gate` during the gripper countdown; set that gate too",
-                ));
-            }
-            if self.task != TaskKind::PickPlace {
-                return Err(Error::config(
-                    field,
-                    format!(
-                        "follows the reference's gripper countdown, and {} has no gripper",
-                        self.task.id()
-                    ),
-                ));
-            }
-        }
         if let Some(s) = self.actions.residual_sigma_scale {
             for (k, v) in s.iter().enumerate() {
                 pos(&format!("actions.residual_sigma_scale[{k}]"), *v)?;
@@ -965,15 +930,6 @@ impl EnvConfig {
                     ),
                 ));
             }
-        }
-        if self.observation.gripper_countdown && self.task != TaskKind::PickPlace {
-            return Err(Error::config(
-                "observation.gripper_countdown",
-                format!(
-                    "observes the reference's gripper countdown, and {} has no gripper",
-                    self.task.id()
-                ),
-            ));
         }
         if !(0.0..=1.0).contains(&rc.start_at_goal) {
             return Err(Error::config(

@@ -470,20 +470,7 @@ impl Env {
     /// `actions.residual_gate` opens.
     fn payload_event(&mut self, kg: f64) {
         self.set_task_payload(kg);
-        self.open_gate_now();
-    }
-
-    /// Records the current physics step as the gate's latest event.
-    fn open_gate_now(&mut self) {
         self.data.event_step = u32::try_from(self.data.phys_step + 1).unwrap_or(u32::MAX);
-    }
-
-    /// While the reference counts down to its next gripper action (`PickPlace-v1`), the
-    /// time left (s); see `observation.gripper_countdown`.
-    fn gripper_countdown(&self) -> Option<f64> {
-        self.data
-            .task
-            .gripper_countdown(&self.shared.config, self.time())
     }
 
     /// `actions.residual_gate = [open, fade]`: the factor on the `residual` correction at
@@ -1119,9 +1106,6 @@ impl Env {
         self.data.prev_action = a.map(|v| v as f32);
 
         self.update_reference_gripper();
-        if cfg.actions.residual_gate_countdown && self.gripper_countdown().is_some() {
-            self.open_gate_now();
-        }
         self.update_reference();
         self.integrate_error();
         let done = termination.is_some() || truncated;
@@ -1248,16 +1232,6 @@ impl Env {
                     }
                 }
                 spec::Section::Gate => out[0] = self.residual_gate() as f32,
-                spec::Section::Countdown => {
-                    let settle = self.shared.config.pick_place.reference_settle_time;
-                    out[0] = self.gripper_countdown().map_or(1.0, |left| {
-                        if settle > 0.0 {
-                            (left / settle).clamp(0.0, 1.0) as f32
-                        } else {
-                            0.0
-                        }
-                    });
-                }
                 spec::Section::Privileged => self.privileged().write(out),
             }
             end += n;

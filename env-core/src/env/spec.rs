@@ -472,7 +472,7 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             high.extend([reach, reach, speed, speed]);
             low.extend(std::iter::repeat_n(-1.0, n - 4));
             high.extend(std::iter::repeat_n(1.0, n - 4));
-        } else if let Section::Gate | Section::Countdown = section {
+        } else if let Section::Gate = section {
             low.push(0.0);
             high.push(1.0);
         } else {
@@ -511,8 +511,6 @@ pub(super) enum Section {
     Washout([f64; 6], Option<[f64; 2]>),
     /// `actions.residual_gate`: the gate of the coming step, `res_gate` ∈ [0, 1].
     Gate,
-    /// `observation.gripper_countdown`: `grip_countdown` ∈ [0, 1].
-    Countdown,
     /// `observation.privileged`: [`PRIVILEGED_ENTRIES`].
     Privileged,
 }
@@ -534,7 +532,6 @@ impl Section {
                 Section::Washout(cfg.actions.residual_scale, cfg.actions.residual_sigma_scale)
             }),
             cfg.actions.residual_gate.map(|_| Section::Gate),
-            o.gripper_countdown.then_some(Section::Countdown),
             o.privileged.then_some(Section::Privileged),
         ]
         .into_iter()
@@ -551,7 +548,7 @@ impl Section {
             Section::Integral { .. } => INTEGRAL_ENTRIES.len(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.len(),
             Section::Washout(_, sigma) => 6 + 2 * usize::from(sigma.is_some()),
-            Section::Gate | Section::Countdown => 1,
+            Section::Gate => 1,
             Section::Privileged => PRIVILEGED_ENTRIES.len(),
         }
     }
@@ -580,7 +577,6 @@ impl Section {
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()).collect(),
             Section::Washout(..) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
             Section::Gate => vec!["res_gate".to_string()],
-            Section::Countdown => vec!["grip_countdown".to_string()],
             Section::Privileged => PRIVILEGED_ENTRIES.iter().map(|n| n.to_string()).collect(),
         };
         names.into_iter().take(self.len()).collect()

@@ -110,10 +110,6 @@ pub(crate) trait Task: Sized {
     fn reference_gripper(&self) -> f64 {
         -1.0
     }
-    /// While the reference counts down to its next gripper action, the time left (s, ≥ 0).
-    fn gripper_countdown(&self, _cfg: &EnvConfig, _t: f64) -> Option<f64> {
-        None
-    }
     /// The object's pose if one exists and is not held, and the place pose.
     fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
         None
@@ -282,9 +278,6 @@ impl TaskState {
     }
     pub(crate) fn reference_gripper(&self) -> f64 {
         each_task!(self, t => t.reference_gripper())
-    }
-    pub(crate) fn gripper_countdown(&self, cfg: &EnvConfig, t: f64) -> Option<f64> {
-        each_task!(self, task => task.gripper_countdown(cfg, t))
     }
     pub(crate) fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
         each_task!(self, t => t.object_and_place())

@@ -224,20 +224,6 @@ impl Task for PickPlace {
         if self.ref_closed { 1.0 } else { -1.0 }
     }
 
-    /// From the moment the measured error enters 75 % of the tolerances until the grasp
-    /// (release) the reference's gripper action brings; 0 once it has acted (closed on an
-    /// object not yet within the grasp tolerances, say) and the event is still to come.
-    fn gripper_countdown(&self, cfg: &EnvConfig, t: f64) -> Option<f64> {
-        if self.placed {
-            return None;
-        }
-        if self.ref_closed != self.held {
-            return Some(0.0);
-        }
-        let since = self.ref_in_tol_since?;
-        Some((cfg.pick_place.reference_settle_time - (t - since)).max(0.0))
-    }
-
     fn object_and_place(&self) -> Option<(Option<Pose>, Pose)> {
         Some(((!self.held).then_some(self.object), self.place))
     }
