@@ -1342,3 +1342,47 @@ fn the_residual_gate_opens_at_the_payload_events_and_closes_after() {
         );
     }
 }
+
+/// `actions.residual_gate_at_reset`: the reset is an event too. The gate is open from the
+/// first step for `open` s, faded over `fade`, closed until the pick and open again from it,
+/// as the plain gate is. Without the gate the option is refused.
+#[test]
+fn the_residual_gate_at_reset_opens_from_the_first_step() {
+    let mut plain = EnvConfig::new(TaskKind::Track, ActionMode::Residual);
+    plain.track.scenario.pick_time = 2.0;
+    plain.track.scenario.release_time = 3.0;
+    plain.actions.residual_gate = Some([0.5, 0.2]);
+    let mut at_reset = plain.clone();
+    at_reset.actions.residual_gate_at_reset = true;
+    let (mut a, mut b) = (batch(plain, 1, 3), batch(at_reset, 1, 3));
+    let da = a.spec().obs_dim - 1;
+    assert_eq!(b.spec().obs_names[da], "res_gate");
+    let dt = b.spec().control_dt;
+    let mut trace = Vec::new();
+    for _ in 0..(2.4 / dt).round() as usize {
+        let t = b.env(0).unwrap().time();
+        let (ga, gb) = (a.observations()[da], b.observations()[da]);
+        trace.push((t, ga, gb));
+        a.step(&[0.0; 6]).unwrap();
+        b.step(&[0.0; 6]).unwrap();
+    }
+    for &(t, ga, gb) in &trace {
+        if t < 2.0 - 1e-9 {
+            assert_eq!(ga, 0.0, "t {t}: the plain gate is closed before the pick");
+        }
+        if t <= 0.5 + 1e-9 {
+            assert_eq!(gb, 1.0, "t {t}: open from the reset");
+        } else if (0.7 + 1e-9..2.0 - 1e-9).contains(&t) {
+            assert_eq!(gb, 0.0, "t {t}: closed after open + fade");
+        } else if t > 0.5 + 1e-9 && t < 0.7 - 1e-9 {
+            assert!(gb > 0.0 && gb < 1.0, "t {t}: fading, {gb}");
+        }
+        if t >= 2.0 + dt {
+            assert_eq!((ga, gb), (1.0, 1.0), "t {t}: both open from the pick");
+        }
+    }
+    let mut c = EnvConfig::new(TaskKind::PickPlace, ActionMode::Residual);
+    c.actions.residual_gate_at_reset = true;
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("actions.residual_gate_at_reset"), "{e}");
+}

@@ -310,6 +310,14 @@ pub struct ActionScaling {
     /// but `observation.privileged` as `res_gate` ∈ [0, 1]. Default none.
     #[serde(default)]
     pub residual_gate: Option<[f64; 2]>,
+    /// `residual` mode with `residual_gate`: the reset counts as a payload event too, so the
+    /// gate is open from the episode's start (for `open` s, then faded) instead of closed
+    /// until the first event. For a task whose first event comes after an approach the
+    /// system makes itself (`PickPlace-v1`'s grasp is decided when the end effector has
+    /// settled at the object), the correction can then act on that approach; it still closes
+    /// `open + fade` s after the last event, before the steady window. Default off.
+    #[serde(default)]
+    pub residual_gate_at_reset: bool,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -338,6 +346,7 @@ impl Default for ActionScaling {
             residual_scale: [1.0, 1.0, 1.0, 1.0, 10.0, 10.0],
             residual_washout: None,
             residual_gate: None,
+            residual_gate_at_reset: false,
             residual_heading_frame: false,
             residual_sigma_scale: None,
         }
@@ -870,6 +879,12 @@ impl EnvConfig {
                     ),
                 ));
             }
+        }
+        if self.actions.residual_gate_at_reset && self.actions.residual_gate.is_none() {
+            return Err(Error::config(
+                "actions.residual_gate_at_reset",
+                "opens `actions.residual_gate` at the reset, and that option is not set",
+            ));
         }
         if let Some(s) = self.actions.residual_sigma_scale {
             for (k, v) in s.iter().enumerate() {

@@ -295,7 +295,8 @@ pub(crate) struct EnvData {
     /// Action latency (control steps, ≤ [`MAX_LATENCY`]).
     latency: u32,
     /// One past the physics step of the task's latest payload event (grasp, release, the
-    /// schedule's pick or release); 0 before the first. What `actions.residual_gate` opens at.
+    /// schedule's pick or release); 0 before the first (1, the reset's step, with
+    /// `actions.residual_gate_at_reset`). What `actions.residual_gate` opens at.
     #[serde(default)]
     event_step: u32,
     /// The latency's action queue (f32, like `prev_action`).
@@ -475,7 +476,8 @@ impl Env {
 
     /// `actions.residual_gate = [open, fade]`: the factor on the `residual` correction at
     /// the current time — 1 up to `open` s after the latest payload event, then a half cosine
-    /// down to 0 over `fade` s; 0 before the first event (1 without the option).
+    /// down to 0 over `fade` s; 0 before the first event (1 without the option; with
+    /// `residual_gate_at_reset` the reset is the first event).
     fn residual_gate(&self) -> f64 {
         let Some([open, fade]) = self.shared.config.actions.residual_gate else {
             return 1.0;
@@ -552,7 +554,8 @@ impl Env {
         self.data.prev_action = [0.0f32; MAX_ACT];
         self.data.err_int = [0.0; 6];
         self.data.res_lp = [0.0; 6];
-        self.data.event_step = 0;
+        // `residual_gate_at_reset`: the reset is an event at physics step 0.
+        self.data.event_step = u32::from(cfg.actions.residual_gate_at_reset);
         self.data.res_lp_sigma = [0.0; 2];
         self.data.queue = [[0.0f32; MAX_ACT]; MAX_LATENCY + 1];
         self.data.task = task;
