@@ -1386,3 +1386,60 @@ fn the_residual_gate_at_reset_opens_from_the_first_step() {
     let e = c.validate().unwrap_err().to_string();
     assert!(e.contains("actions.residual_gate_at_reset"), "{e}");
 }
+
+/// `observation.event_clock = τ`: `exp(−t/τ)` of the time since the latest payload event, 0
+/// before the first; it restarts at the release; the rest of the observation and the plant's
+/// course are the plain env's, bit for bit. Tasks without events refuse it.
+#[test]
+fn the_event_clock_counts_from_each_payload_event() {
+    let mut plain = EnvConfig::new(TaskKind::Track, ActionMode::Setpoint);
+    plain.track.scenario.pick_time = 1.0;
+    plain.track.scenario.release_time = 2.0;
+    let tau = 0.25;
+    let mut clocked = plain.clone();
+    clocked.observation.event_clock = Some(tau);
+    let (mut a, mut b) = (batch(plain, 1, 3), batch(clocked, 1, 3));
+    let da = a.spec().obs_dim;
+    assert_eq!(b.spec().obs_dim, da + 1);
+    assert_eq!(b.spec().obs_names[da], "event_clock");
+    assert_eq!((b.spec().obs_low[da], b.spec().obs_high[da]), (0.0, 1.0));
+    let dt = b.spec().control_dt;
+    for k in 0..(2.6 / dt).round() as usize {
+        let t = b.env(0).unwrap().time();
+        let (oa, ob) = (a.observations().to_vec(), b.observations().to_vec());
+        assert_eq!(oa[..], ob[..da], "step {k}: the other entries");
+        let c = f64::from(ob[da]);
+        let last = if t >= 2.0 - 1e-9 {
+            Some(2.0)
+        } else if t >= 1.0 - 1e-9 {
+            Some(1.0)
+        } else {
+            None
+        };
+        // The events fall on the physics step after the schedule's time (to a step).
+        match last {
+            None => assert_eq!(c, 0.0, "t {t}: before the pick"),
+            Some(e) => {
+                // Within two physics steps (1 ms each) of the event, in f32.
+                let want = (-(t - e) / tau).exp();
+                let slack = want * (2e-3 / tau).exp_m1() + 1e-6;
+                assert!((c - want).abs() <= slack, "t {t}: clock {c} vs {want}");
+            }
+        }
+        let act = a.reference_actions().to_vec();
+        a.step(&act).unwrap();
+        b.step(&act).unwrap();
+        assert_eq!(
+            a.env(0).unwrap().sim().state(),
+            b.env(0).unwrap().sim().state()
+        );
+    }
+    let mut c = EnvConfig::new(TaskKind::Reach, ActionMode::Dob);
+    c.observation.event_clock = Some(tau);
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("observation.event_clock"), "{e}");
+    let mut c = EnvConfig::new(TaskKind::PickPlace, ActionMode::Residual);
+    c.observation.event_clock = Some(0.0);
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("observation.event_clock"), "{e}");
+}

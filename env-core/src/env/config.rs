@@ -505,6 +505,16 @@ pub struct ObservationConfig {
     /// actor must not read them (`critic_only` in `baselines.train`). Default off.
     #[serde(default)]
     pub privileged: bool,
+    /// `τ` (s): appends, after `actions.residual_gate`'s `res_gate`, `event_clock =
+    /// exp(−t/τ)` of the time `t` since the task's latest payload event (the object grasped or
+    /// released; `Track-v1`'s scheduled pick and release), 0 before the first (with
+    /// `actions.residual_gate_at_reset` the reset is the first). The system commands the
+    /// gripper, so it knows when it closed or opened; a memoryless policy does not. After a
+    /// grasp or a release the DOB takes the object's load up, or lets it go, as `e^(−g·t)`
+    /// (eq. 21, `g` per channel): the clock is what a correction shaped like that needs.
+    /// `PickPlace-v1` and `Track-v1` only. Default none.
+    #[serde(default)]
+    pub event_clock: Option<f64>,
 }
 
 /// `observation.error_integral`: the time integral of the six measured ζ-space goal errors
@@ -942,6 +952,18 @@ impl EnvConfig {
                     format!(
                         "observes the DOB controller's estimates, which run in `dob`, `setpoint` and `residual` mode with `controller = \"dob\"`; this env has `{}` mode with `{}`",
                         self.action_mode, self.controller
+                    ),
+                ));
+            }
+        }
+        if let Some(tau) = self.observation.event_clock {
+            pos("observation.event_clock", tau)?;
+            if !matches!(self.task, TaskKind::PickPlace | TaskKind::Track) {
+                return Err(Error::config(
+                    "observation.event_clock",
+                    format!(
+                        "counts from the task's payload events, and {} has none",
+                        self.task.id()
                     ),
                 ));
             }

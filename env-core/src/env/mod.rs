@@ -482,11 +482,9 @@ impl Env {
         let Some([open, fade]) = self.shared.config.actions.residual_gate else {
             return 1.0;
         };
-        if self.data.event_step == 0 {
+        let Some(since) = self.since_event() else {
             return 0.0;
-        }
-        let since =
-            (self.data.phys_step + 1 - u64::from(self.data.event_step)) as f64 * self.shared.dt;
+        };
         if since <= open {
             1.0
         } else if since >= open + fade {
@@ -494,6 +492,14 @@ impl Env {
         } else {
             0.5 * (1.0 + (std::f64::consts::PI * (since - open) / fade).cos())
         }
+    }
+
+    /// The time (s) from the latest payload event to the coming physics step, none before
+    /// the first.
+    fn since_event(&self) -> Option<f64> {
+        (self.data.event_step != 0).then(|| {
+            (self.data.phys_step + 1 - u64::from(self.data.event_step)) as f64 * self.shared.dt
+        })
     }
 
     /// Holds `kg` of the task's object (0 releases it); the extra payload stays.
@@ -1235,6 +1241,9 @@ impl Env {
                     }
                 }
                 spec::Section::Gate => out[0] = self.residual_gate() as f32,
+                spec::Section::EventClock(tau) => {
+                    out[0] = self.since_event().map_or(0.0, |t| (-t / tau).exp() as f32);
+                }
                 spec::Section::Privileged => self.privileged().write(out),
             }
             end += n;

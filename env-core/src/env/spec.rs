@@ -472,7 +472,7 @@ pub(super) fn observation_bounds(cfg: &EnvConfig, act_dim: usize) -> (Vec<f32>, 
             high.extend([reach, reach, speed, speed]);
             low.extend(std::iter::repeat_n(-1.0, n - 4));
             high.extend(std::iter::repeat_n(1.0, n - 4));
-        } else if let Section::Gate = section {
+        } else if let Section::Gate | Section::EventClock(_) = section {
             low.push(0.0);
             high.push(1.0);
         } else {
@@ -511,6 +511,9 @@ pub(super) enum Section {
     Washout([f64; 6], Option<[f64; 2]>),
     /// `actions.residual_gate`: the gate of the coming step, `res_gate` ∈ [0, 1].
     Gate,
+    /// `observation.event_clock = τ`: `event_clock = exp(−t/τ)` ∈ [0, 1] of the time since
+    /// the latest payload event.
+    EventClock(f64),
     /// `observation.privileged`: [`PRIVILEGED_ENTRIES`].
     Privileged,
 }
@@ -532,6 +535,7 @@ impl Section {
                 Section::Washout(cfg.actions.residual_scale, cfg.actions.residual_sigma_scale)
             }),
             cfg.actions.residual_gate.map(|_| Section::Gate),
+            o.event_clock.map(Section::EventClock),
             o.privileged.then_some(Section::Privileged),
         ]
         .into_iter()
@@ -548,7 +552,7 @@ impl Section {
             Section::Integral { .. } => INTEGRAL_ENTRIES.len(),
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.len(),
             Section::Washout(_, sigma) => 6 + 2 * usize::from(sigma.is_some()),
-            Section::Gate => 1,
+            Section::Gate | Section::EventClock(_) => 1,
             Section::Privileged => PRIVILEGED_ENTRIES.len(),
         }
     }
@@ -577,6 +581,7 @@ impl Section {
             Section::Disturbance(_) => DISTURBANCE_ENTRIES.iter().map(|n| n.to_string()).collect(),
             Section::Washout(..) => action_names.iter().map(|a| format!("lp_{a}")).collect(),
             Section::Gate => vec!["res_gate".to_string()],
+            Section::EventClock(_) => vec!["event_clock".to_string()],
             Section::Privileged => PRIVILEGED_ENTRIES.iter().map(|n| n.to_string()).collect(),
         };
         names.into_iter().take(self.len()).collect()
