@@ -1443,3 +1443,124 @@ fn the_event_clock_counts_from_each_payload_event() {
     let e = c.validate().unwrap_err().to_string();
     assert!(e.contains("observation.event_clock"), "{e}");
 }
+
+/// `actions.residual_reference_load = kg`: the residual mode's reference action is zero until
+/// the pick, then the load of `kg` at the observed pose that the DOB's estimates still lack,
+/// `ΔG_k/M_n,k·e^(−g_k·t)` per unit of the scales (the σ channels from the load's roll and
+/// pitch torques), decaying by `e^(−g_k·Δt)` per agent step, and its negative after the
+/// release. Followed, it cuts the pick's peak deviation against the DOB alone on the same
+/// episode; the observation is unchanged; other modes refuse it.
+#[test]
+fn the_load_reference_feeds_the_payload_forward_as_the_dob_lacks_it() {
+    use quadmanip_core::control::dob::gravity_load_paper;
+    use quadmanip_core::model::Model;
+    let kg = 0.15;
+    let mut c = EnvConfig::new(TaskKind::Track, ActionMode::Residual);
+    c.track.scenario.pick_time = 6.0;
+    c.track.scenario.release_time = 9.0;
+    c.track.scenario.payload_kg = kg;
+    c.noise.enabled = false;
+    c.actions.residual_scale = [0.5, 0.5, 4.0, 0.5, 100.0, 200.0];
+    c.actions.residual_sigma_scale = Some([50.0, 50.0]);
+    let mut ff = c.clone();
+    ff.actions.residual_reference_load = Some(kg);
+    let (mut plain, mut fed) = (batch(c.clone(), 1, 3), batch(ff, 1, 3));
+    assert_eq!(plain.spec().obs_names, fed.spec().obs_names);
+    let names = fed.spec().obs_names.clone();
+    let at = |n: &str| names.iter().position(|m| m == n).unwrap();
+    let dt = fed.spec().control_dt;
+    let model = Model::qms();
+    let gains = DobGains::tuned();
+    let (mut peak_plain, mut peak_fed, mut prev): (f64, f64, Option<Vec<f32>>) = (0.0, 0.0, None);
+    for k in 0..(9.6 / dt).round() as usize {
+        let t = fed.env(0).unwrap().time();
+        let r = fed.reference_actions().to_vec();
+        let o = fed.observations().to_vec();
+        if t < 6.0 - 1e-9 {
+            assert!(r.iter().all(|v| *v == 0.0), "t {t}: {r:?} before the pick");
+        }
+        // Just after either event: the load at the observed pose, through the gains.
+        let first = [6.0, 9.0].iter().find(|e| t > **e && t < **e + dt + 1e-9);
+        if let Some(&e) = first {
+            let psi = f64::from(o[at("sin_psi")]).atan2(f64::from(o[at("cos_psi")]));
+            let q = [
+                o[at("X")],
+                o[at("Y")],
+                o[at("Z")],
+                o[at("phi")],
+                o[at("theta")],
+            ]
+            .map(f64::from);
+            let q = [
+                q[0],
+                q[1],
+                q[2],
+                q[3],
+                q[4],
+                psi,
+                f64::from(o[at("theta1")]),
+                f64::from(o[at("theta2")]),
+            ];
+            let (full, empty) = (
+                gravity_load_paper(&model, kg, &q),
+                gravity_load_paper(&model, 0.0, &q),
+            );
+            let sign = if e == 6.0 { 1.0 } else { -1.0 };
+            // Physics steps since the event, to the middle of the coming agent step.
+            let since = fed.env(0).unwrap().time() - e;
+            for (ch, (i, mn, g, s)) in [
+                (2, gains.mn_zeta[2], gains.g_zeta[2], 4.0),
+                (6, gains.mn_zeta[4], gains.g_zeta[4], 100.0),
+                (7, gains.mn_zeta[5], gains.g_zeta[5], 200.0),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let want = sign * (full[i] - empty[i]) / mn * (-g * (since + dt / 2.0)).exp() / s;
+                let got = f64::from(r[[2, 4, 5][ch]]);
+                assert!(
+                    (got - want).abs() <= 0.02 * want.abs() + 1e-4,
+                    "t {t} entry {i}: {got} vs {want}"
+                );
+            }
+            assert!(
+                f64::from(r[2]) * sign > 0.0,
+                "t {t}: Z's load up at the pick, down after"
+            );
+            assert!(
+                r[6] != 0.0 || r[7] != 0.0,
+                "t {t}: no body torque fed forward"
+            );
+        }
+        // While held and past the first step, each ζ entry decays by e^(−g·Δt) per step.
+        if let (Some(p), true) = (&prev, t > 6.0 + 2.0 * dt && t < 9.0 - 1e-9) {
+            let want = f64::from(p[2]) * (-gains.g_zeta[2] * dt).exp();
+            assert!(
+                (f64::from(r[2]) - want).abs() <= 0.02 * want.abs() + 1e-5,
+                "t {t}: {} vs {want}",
+                r[2]
+            );
+        }
+        prev = Some(r.clone());
+        if (6.0..7.5).contains(&t) {
+            peak_plain = peak_plain.max(plain.info(0).unwrap().pos_err);
+            peak_fed = peak_fed.max(fed.info(0).unwrap().pos_err);
+        }
+        plain.step(&[0.0; 8]).unwrap();
+        fed.step(&r).unwrap();
+        let _ = k;
+    }
+    assert!(
+        peak_fed < 0.8 * peak_plain,
+        "the fed-forward pick peaks at {peak_fed} against the DOB's {peak_plain}"
+    );
+    for (mode, task) in [
+        (ActionMode::Setpoint, TaskKind::Track),
+        (ActionMode::Residual, TaskKind::Reach),
+    ] {
+        let mut c = EnvConfig::new(task, mode);
+        c.actions.residual_reference_load = Some(kg);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("actions.residual_reference_load"), "{e}");
+    }
+}

@@ -318,6 +318,19 @@ pub struct ActionScaling {
     /// `open + fade` s after the last event, before the steady window. Default off.
     #[serde(default)]
     pub residual_gate_at_reset: bool,
+    /// `residual` mode: when set (kg), the env's reference action — what
+    /// `reference_actions()` returns, and `baselines.train`'s kickstarting pulls towards — is
+    /// no longer zero but the feed-forward of an object of this mass: after each payload
+    /// event, what the DOB's estimates still lack of the object's gravity load at the
+    /// observed pose, `±ΔG_k(q)/M_n,k·e^(−g_k·t)` per ζ channel (eq. 21 with the plant
+    /// following q̈_des: the estimate takes a load step up as `1 − e^(−g·t)`; `+` while the
+    /// object is held, `−` after the release, `t` at the middle of the coming agent step), and
+    /// with `residual_sigma_scale` the same of the load's roll and pitch torques on the σ
+    /// channels, per unit of the scales and clipped to [−1, 1]; zero before the first event
+    /// (the reset does not count, whatever `residual_gate_at_reset`). A teacher that knows
+    /// the arm and the DOB but not the object's mass. Default none (zero).
+    #[serde(default)]
+    pub residual_reference_load: Option<f64>,
 }
 
 /// `motor` mode: the rotor thrust of a rotor action `a ∈ [−1, 1]`.
@@ -347,6 +360,7 @@ impl Default for ActionScaling {
             residual_washout: None,
             residual_gate: None,
             residual_gate_at_reset: false,
+            residual_reference_load: None,
             residual_heading_frame: false,
             residual_sigma_scale: None,
         }
@@ -637,6 +651,21 @@ impl EnvConfig {
         (self.physics_hz / self.control_hz).round() as u32
     }
 
+    /// `field`'s option acts at the task's payload events (grasp, release, a schedule's pick
+    /// and release): refused for a task without any; `verb` says how, in the message.
+    fn needs_payload_events(&self, field: &str, verb: &str) -> Result<()> {
+        if matches!(self.task, TaskKind::PickPlace | TaskKind::Track) {
+            return Ok(());
+        }
+        Err(Error::config(
+            field,
+            format!(
+                "{verb} the task's payload events, and {} has none",
+                self.task.id()
+            ),
+        ))
+    }
+
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<()> {
         let pos = |f: &str, v: f64| {
@@ -880,15 +909,26 @@ impl EnvConfig {
                     ),
                 ));
             }
-            if !matches!(self.task, TaskKind::PickPlace | TaskKind::Track) {
+            self.needs_payload_events(field, "opens at")?;
+        }
+        if let Some(kg) = self.actions.residual_reference_load {
+            let field = "actions.residual_reference_load";
+            if !(kg.is_finite() && kg >= 0.0) {
+                return Err(Error::config(
+                    field,
+                    format!("needs a mass in kg, finite and >= 0; got {kg}"),
+                ));
+            }
+            if self.action_mode != ActionMode::Residual || self.controller != ControllerKind::Dob {
                 return Err(Error::config(
                     field,
                     format!(
-                        "opens at the task's payload events, and {} has none",
-                        self.task.id()
+                        "is the `residual` mode's reference on top of the DOB; this env has `{}` mode with `{}`",
+                        self.action_mode, self.controller
                     ),
                 ));
             }
+            self.needs_payload_events(field, "feeds forward at")?;
         }
         if self.actions.residual_gate_at_reset && self.actions.residual_gate.is_none() {
             return Err(Error::config(
@@ -958,15 +998,7 @@ impl EnvConfig {
         }
         if let Some(tau) = self.observation.event_clock {
             pos("observation.event_clock", tau)?;
-            if !matches!(self.task, TaskKind::PickPlace | TaskKind::Track) {
-                return Err(Error::config(
-                    "observation.event_clock",
-                    format!(
-                        "counts from the task's payload events, and {} has none",
-                        self.task.id()
-                    ),
-                ));
-            }
+            self.needs_payload_events("observation.event_clock", "counts from")?;
         }
         if !(0.0..=1.0).contains(&rc.start_at_goal) {
             return Err(Error::config(

@@ -496,7 +496,7 @@ impl Env {
 
     /// The time (s) from the latest payload event to the coming physics step, none before
     /// the first.
-    fn since_event(&self) -> Option<f64> {
+    pub(super) fn since_event(&self) -> Option<f64> {
         (self.data.event_step != 0).then(|| {
             (self.data.phys_step + 1 - u64::from(self.data.event_step)) as f64 * self.shared.dt
         })

@@ -8,6 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::Env;
 use super::config::{ActionMode, MAX_ACT};
+use crate::control::Controller;
+use crate::control::dob::gravity_load_paper;
 use crate::kinematics::{fk, zeta_of};
 
 /// What the reference policy's work costs per agent step ([`Env::reference_cost`]).
@@ -96,7 +98,8 @@ impl Env {
 
     /// The analytic reference policy's action in this env's action mode, computed from the
     /// same measured state the agent sees, at the current step boundary (in `residual` mode
-    /// zero: the DOB alone).
+    /// zero, the DOB alone, or with `actions.residual_reference_load` that load's
+    /// feed-forward).
     pub fn reference_action(&self, out: &mut [f32]) {
         let residual = self.shared.config.action_mode == ActionMode::Residual;
         for (dst, src) in out
@@ -104,6 +107,44 @@ impl Env {
             .zip(self.data.ref_action.iter().take(self.shared.spec.act_dim))
         {
             *dst = if residual { 0.0 } else { src.clamp(-1.0, 1.0) };
+        }
+        if let (true, Some(kg)) = (residual, self.shared.config.actions.residual_reference_load) {
+            self.load_feedforward(kg, out);
+        }
+    }
+
+    /// `actions.residual_reference_load = kg`: what the DOB's estimates lack of `kg`'s load
+    /// after the latest payload event, per unit of the residual scales (see the option).
+    fn load_feedforward(&self, kg: f64, out: &mut [f32]) {
+        let sh = &self.shared;
+        let cfg = &sh.config;
+        let real_event = self.data.event_step > u32::from(cfg.actions.residual_gate_at_reset);
+        let (Some(since), Controller::Dob(ctrl), true) =
+            (self.since_event(), &self.data.ctrl, real_event)
+        else {
+            return;
+        };
+        let t = since + sh.spec.control_dt / 2.0;
+        let q = &self.data.q_obs;
+        let full = gravity_load_paper(&sh.model, kg, q);
+        let empty = gravity_load_paper(&sh.model, 0.0, q);
+        let sign = if self.payload_held() { 1.0 } else { -1.0 };
+        let gains = &ctrl.gains;
+        let scaled = |k: usize, mn: f64, g: f64, scale: f64| {
+            (sign * (full[k] - empty[k]) / mn * (-g * t).exp() / scale).clamp(-1.0, 1.0) as f32
+        };
+        for (c, k) in [0, 1, 2, 5, 6, 7].into_iter().enumerate() {
+            out[c] = scaled(
+                k,
+                gains.mn_zeta[c],
+                gains.g_zeta[c],
+                cfg.actions.residual_scale[c],
+            );
+        }
+        if let Some(s) = cfg.actions.residual_sigma_scale {
+            // The corrections are [φ̈, θ̈]; the σ channels' gains [θ, φ]; φ, θ are entries 3, 4.
+            out[6] = scaled(3, gains.mn_sigma[1], gains.g_sigma[1], s[0]);
+            out[7] = scaled(4, gains.mn_sigma[0], gains.g_sigma[0], s[1]);
         }
     }
 
