@@ -566,6 +566,10 @@ def run(args: argparse.Namespace) -> int:
         if model.num_timesteps < ends[k]:  # stopped by the time budget
             break
     if curve is not None:
+        if getattr(curve, "model", None) is None:
+            # No PPO step ran (a warm start alone, `timesteps` below its steps): the curve's
+            # one point is the warm-started policy.
+            curve.init_callback(model)
         curve.final()
     wall = time.monotonic() - t0
     model.save(str(out / "model.zip"))

@@ -79,6 +79,42 @@ def small_hyperparams(tmp_path: Path) -> Path:
     return f
 
 
+def test_a_warm_start_alone_still_gets_its_learning_curve_point(tmp_path):
+    """The shipped PickPlace-v1 residual recipe at test size: a DAgger clone of the env's load
+    feed-forward teacher (``actions.residual_reference_load``) with ``timesteps`` below the
+    warm start's steps, so no PPO update runs; the learning curve still measures the cloned
+    policy once, at the end."""
+    out = tmp_path / "run"
+    r = cli(
+        "train",
+        "--task",
+        "PickPlace-v1",
+        "--action-mode",
+        "residual",
+        "--num-envs",
+        "4",
+        "--no-progress",
+        "--hyperparams",
+        str(small_hyperparams(tmp_path)),
+        "--timesteps",
+        "256",
+        "--eval-every",
+        "100000",
+        "--eval-episodes",
+        "2",
+        "--out",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["env_config"]["actions"]["residual_reference_load"] > 0 and cfg["bc"]["rounds"] == 2
+    summary = json.loads((out / "train_summary.json").read_text())
+    assert summary["behaviour_cloning"]["steps"] == 1024
+    rows = (out / "learning_curve.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith(str(summary["num_timesteps"])), rows
+    assert (out / "learning_curve.png").is_file()
+
+
 def test_train_resume_and_evaluate_in_process(tmp_path):
     out = tmp_path / "run"
     hp = small_hyperparams(tmp_path)
