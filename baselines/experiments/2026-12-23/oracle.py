@@ -38,6 +38,9 @@ import quadmanip  # noqa: E402
 from baselines.benchmark import full_horizon  # noqa: E402
 from baselines.policies import deep_merge  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from teacher import peaks  # noqa: E402
+
 MASS = sys.argv[1] if len(sys.argv) > 1 else "true"
 SIGN = float(sys.argv[2]) if len(sys.argv) > 2 else 1.0
 WINDOW = float(sys.argv[3]) if len(sys.argv) > 3 else 2.0
@@ -129,18 +132,7 @@ def run(scripted: bool) -> tuple[float, float]:
         held_prev = held
         errs.append(np.array(info["pos_err"]))
         helds.append(held)
-    err, hd = np.array(errs), np.array(helds)
-    hold = round(2.0 / dt)
-    picks, rels = [], []
-    for i in range(N):
-        g = np.flatnonzero(hd[:, i])
-        if not g.size:
-            continue
-        picks.append(err[g[0] : g[0] + hold, i].max())
-        r = np.flatnonzero(~hd[g[0] :, i])
-        if r.size:
-            rels.append(err[g[0] + r[0] :, i].max())
-    return 1e3 * float(np.mean(picks)), 1e3 * float(np.mean(rels))
+    return peaks(np.array(errs), np.array(helds), dt)
 
 
 if __name__ == "__main__":
