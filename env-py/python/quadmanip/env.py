@@ -230,7 +230,9 @@ class QuadmanipVectorEnv(_Described, Snapshots, gym.vector.VectorEnv):
         return out["obs"], out["rewards"], out["terminated"], out["truncated"], infos
 
     def reference_actions(self) -> np.ndarray:
-        """The analytic DOB controller's actions for the current observations (num_envs, act_dim)."""
+        """The analytic DOB controller's actions for the current observations (num_envs, act_dim);
+        in ``residual`` mode zero (the DOB alone), or with ``actions.residual_reference_load`` that
+        load's feed-forward."""
         return self._out["reference_action"].copy()
 
     def _after_restore(self) -> None:
