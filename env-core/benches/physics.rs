@@ -18,7 +18,10 @@ use quadmanip_core::dynamics::group::{PlantLanes, rk4_step_group};
 use quadmanip_core::dynamics::{
     GenVec, Inputs, ModelAt, State, Wrench, crba, rk4_step, rollout, state_derivative,
 };
+use quadmanip_core::kinematics::EulerTrig;
 use quadmanip_core::sim::{Sim, SimConfig};
+
+mod proto;
 
 fn state() -> State {
     State::new(
@@ -147,8 +150,9 @@ fn bench(c: &mut Criterion) {
     let q0 = x.q_paper();
     let dob = DobController::new(DobGains::tuned(), &model, &q0, 0.0).unwrap();
     let fmrlc = FmrlcController::new(FmrlcGains::qms(), &model, &q0).unwrap();
-    bench_replay(&mut g, "dob_controller_call", &model, x, &traj, dob);
+    let measured = bench_replay(&mut g, "dob_controller_call", &model, x, &traj, dob);
     bench_replay(&mut g, "fmrlc_controller_call", &model, x, &traj, fmrlc);
+    bench_euler_trig(&mut g, &measured);
     // The same call on a controller whose plant never moves: its integrators wind up until
     // the mixer saturates on every call (the slow path; what this benchmark measured before).
     let reference = traj.eval(2.5);
@@ -187,8 +191,63 @@ impl Call for FmrlcController {
     }
 }
 
+/// The angles' trigonometry of a DOB call (`EulerTrig::of`, three `sincos` calls) on the
+/// measurements `qs` of a closed loop, against the four-lane polynomial prototype of
+/// `proto::sin_cos4` on the same angles: what an own vectorised `sin_cos` would save per call
+/// (issue #15). The prototype's distance from the library's results is printed first. It is
+/// timed inlined in the baseline build and through its AVX2 dispatch (a call across the
+/// `#[target_feature]` boundary, as a DOB outside an AVX2 region would make it).
+fn bench_euler_trig(g: &mut BenchmarkGroup<'_, WallTime>, qs: &[[f64; 8]]) {
+    let angles: Vec<f64> = qs.iter().flat_map(|q| [q[3], q[4], q[5], 0.0]).collect();
+    let (ulps, differ) = proto::max_ulps(&angles);
+    let mut wide: Vec<f64> = (0..400_000).map(|i| -40.0 + 8e-5 * f64::from(i)).collect();
+    wide.truncate(wide.len() / 4 * 4);
+    let (ulps_wide, differ_wide) = proto::max_ulps(&wide);
+    println!(
+        "proto::sin_cos4 against f64::sin_cos: the loop's {} angles within {ulps} ulp ({differ} of {} results differ); {} angles on [-40, 40) within {ulps_wide} ulp ({differ_wide} differ)",
+        angles.len() / 4 * 3,
+        angles.len() / 4 * 6,
+        wide.len(),
+    );
+    let n = qs.len();
+    // The next recorded measurement, without a division per call.
+    let next = |i: &mut usize| {
+        *i += 1;
+        if *i == n {
+            *i = 0;
+        }
+        black_box(&qs[*i])
+    };
+    g.bench_function("euler_trig_libm", |b| {
+        let mut i = 0;
+        b.iter(|| EulerTrig::of(next(&mut i)))
+    });
+    g.bench_function("euler_trig_poly4_prototype", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            let q = next(&mut i);
+            proto::sin_cos4_dispatch([q[3], q[4], q[5], 0.0])
+        })
+    });
+    g.bench_function("euler_trig_poly4_prototype_baseline_isa", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            let q = next(&mut i);
+            proto::sin_cos4([q[3], q[4], q[5], 0.0])
+        })
+    });
+    g.bench_function("euler_trig_overhead", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            let q = next(&mut i);
+            [q[3], q[4], q[5]]
+        })
+    });
+}
+
 /// Records `first` flying the plant from `x` along `traj` (5000 calls), checks that a replay
 /// of the recorded measurements gives the same outputs bit for bit, and times the replay.
+/// Returns the measurements.
 fn bench_replay<C: Call>(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: &str,
@@ -196,7 +255,7 @@ fn bench_replay<C: Call>(
     x: State,
     traj: &ZetaTrajectory,
     first: C,
-) {
+) -> Vec<[f64; 8]> {
     let ext = Wrench::default();
     let mut sim = Sim::new(Arc::new(model.clone()), SimConfig::default(), x).unwrap();
     let mut live = first.clone();
@@ -235,6 +294,7 @@ fn bench_replay<C: Call>(
             t0.elapsed()
         })
     });
+    calls.into_iter().map(|(q, _)| q).collect()
 }
 
 criterion_group!(benches, bench);
