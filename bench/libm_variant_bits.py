@@ -1,0 +1,85 @@
+"""Whether the simulation's bits depend on the CPU through the C library's math functions.
+
+The Rust core calls the platform's libm for ``sin``, ``cos``, ``exp``, ``atan2``, ``asin`` and
+the rest. On x86-64 glibc picks each function's implementation at load time by the CPU's
+features (``__sincos_fma`` where the CPU has FMA, ``__sincos_sse2`` elsewhere), and the
+variants differ in the last bit for some inputs. This script rolls out the same episodes in two
+fresh processes, one with glibc's default choice and one with its FMA and AVX2 variants
+masked (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA``: what a CPU without them would get),
+and says whether the observations agree bit for bit, and how many of libm's own ``sin`` and
+``cos`` of 10^6 angles differ between the two. The Rust code's own SIMD dispatch looks
+at the CPU itself, not at glibc's tunables, so the only difference between the two processes
+is the libm variant.
+
+Usage: ``python bench/libm_variant_bits.py [--task Track-v1] [--steps 1500] [--envs 4]``.
+On a CPU without FMA both processes run the same code and always agree.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+CHILD = """
+import hashlib, sys
+import gymnasium as gym
+import numpy as np
+import quadmanip  # noqa: F401
+
+task, steps, envs, pairs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+# libm's own sin and cos (Python's math module calls them; numpy has its own) of 10^6 angles.
+import math
+xs = np.random.default_rng(0).uniform(-4.0, 4.0, 1_000_000)
+np.save(pairs, np.array([(math.sin(x), math.cos(x)) for x in xs.tolist()]))
+for mode in ("motor", "dob"):
+    h = hashlib.sha256()
+    venv = gym.make_vec(f"quadmanip/{task}", num_envs=envs,
+                        vectorization_mode="vector_entry_point", action_mode=mode)
+    obs, info = venv.reset(seed=0)
+    for _ in range(steps):
+        obs, _, _, _, info = venv.step(np.asarray(info["reference_action"], dtype=np.float32))
+        h.update(obs.tobytes())
+    print(mode, h.hexdigest())
+"""
+
+MASK = "glibc.cpu.hwcaps=-AVX2_Usable,-FMA_Usable,-AVX2,-FMA"
+
+
+def digests(args: argparse.Namespace, tunables: str | None, pairs: str) -> dict[str, str]:
+    env = dict(os.environ)
+    if tunables:
+        env["GLIBC_TUNABLES"] = tunables
+    else:
+        env.pop("GLIBC_TUNABLES", None)
+    cmd = [sys.executable, "-c", CHILD, args.task, str(args.steps), str(args.envs), pairs]
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    return dict(line.split() for line in out.strip().splitlines())
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--task", default="Track-v1")
+    p.add_argument("--steps", type=int, default=1500, help="agent steps per mode")
+    p.add_argument("--envs", type=int, default=4)
+    args = p.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        a, b = os.path.join(tmp, "default.npy"), os.path.join(tmp, "masked.npy")
+        default, masked = digests(args, None, a), digests(args, MASK, b)
+        differ = int(np.any(np.load(a) != np.load(b), axis=1).sum())
+    print(f"libm sin/cos of 10^6 angles on [-4, 4]: {differ} pairs differ between the two variants")
+    for mode in default:
+        same = default[mode] == masked[mode]
+        print(
+            f"{args.task} {mode}, {args.envs} envs x {args.steps} steps (reference actions): "
+            f"{'the same bits' if same else 'the bits differ'} with glibc's default libm "
+            f"variants and with its FMA/AVX2 ones masked ({default[mode][:12]} / {masked[mode][:12]})"
+        )
+
+
+if __name__ == "__main__":
+    main()
