@@ -339,6 +339,15 @@ def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
                 g[f"{kind}_peak_mm_mean"], g[f"{kind}_peak_mm_worst"] = float(np.mean(peaks)), float(np.max(peaks))
                 g[f"{kind}_peak_vs_dob_mean"] = float(np.mean(peaks)) / ref - 1.0
                 g[f"{kind}_peak_vs_dob_worst"] = float(np.max(peaks)) / ref - 1.0
+                # Episodes back within 1 cm after the event: the worst seed's and the DOB's.
+                counts = [
+                    (trans.get(spec, {}).get(f"{kind}_recovered"), trans.get(spec, {}).get(f"{kind}_episodes"))
+                    for spec in [r["policy"] for r in rows] + [dob["policy"]]
+                ]
+                if all(k is not None and n for k, n in counts):
+                    *mine, ref_count = counts
+                    g[f"{kind}_recovered_worst"] = list(min(mine, key=lambda kn: kn[0] / kn[1]))
+                    g[f"{kind}_recovered_dob"] = list(ref_count)
             worst_err, worst_drop = -math.inf, -math.inf
             for sw in sweeps.values():
                 ref_sw = sw.get(dob["policy"])
@@ -381,6 +390,9 @@ def recipe_table(report: dict[str, Any]) -> str:
         head.append("against the DOB's")
     kinds = [k for k in ("pick", "release") if has(f"{k}_peak_mm_mean")]
     head += [f"{k} peak mean (worst), mm, vs DOB" for k in kinds]
+    recovered = [k for k in kinds if has(f"{k}_recovered_worst")]
+    if recovered:
+        head.append(f"{' / '.join(recovered)} back within 1 cm, worst seed (DOB)")
     if has("sweep_success_drop_worst"):
         head.append("sweeps, worst: error × DOB / success − DOB")
     head.append("training time mean (max), min")
@@ -406,6 +418,17 @@ def recipe_table(report: dict[str, Any]) -> str:
                 f"{r[f'{k}_peak_mm_mean']:.1f} ({r[f'{k}_peak_mm_worst']:.1f}), "
                 f"{100 * r[f'{k}_peak_vs_dob_mean']:+.0f} % ({100 * r[f'{k}_peak_vs_dob_worst']:+.0f} %)"
                 if f"{k}_peak_mm_mean" in r
+                else "–"
+            )
+        if recovered:
+
+            def frac(kn: list[int]) -> str:
+                return f"{kn[0]}/{kn[1]}"
+
+            cells.append(
+                f"{', '.join(frac(r[f'{k}_recovered_worst']) for k in recovered)} "
+                f"({', '.join(frac(r[f'{k}_recovered_dob']) for k in recovered)})"
+                if all(f"{k}_recovered_worst" in r for k in recovered)
                 else "–"
             )
         if has("sweep_success_drop_worst"):

@@ -315,6 +315,25 @@ def test_training_seeds_are_grouped_by_recipe_with_mean_and_worst():
         "| `reach-motor` | motor | 3 | 90 % (80 %) | 5.00 (6.00) | 2.50× (3.00×) | 12.0 (14.0), -40 % (-30 %) "
         "| 24.0 (27.0), -20 % (-10 %) | 1.50× / -25 pts | 25.0 (30.0) |"
     ) in table, table
+    # With the episodes back within 1 cm after each event: the worst seed's (by fraction) and
+    # the DOB's, in a column of their own.
+    for spec, (pick, release) in {
+        "dob": (99, 100),
+        "models/reach-motor": (90, 100),
+        "models/reach-motor-seed1": (89, 97),
+        "models/reach-motor-seed2/": (95, 98),
+    }.items():
+        rep["transient"][spec].update(
+            pick_recovered=pick, pick_episodes=100, release_recovered=release, release_episodes=100
+        )
+    m = recipes(rep)[0]
+    assert m["pick_recovered_worst"] == [89, 100] and m["release_recovered_worst"] == [97, 100]
+    assert m["release_recovered_dob"] == [100, 100]
+    table = recipe_table(rep)
+    assert "| pick / release back within 1 cm, worst seed (DOB) |" in table.splitlines()[0]
+    assert ", -20 % (-10 %) | 89/100, 97/100 (99/100, 100/100) | 1.50× / -25 pts |" in table, table
+    for spec in rep["transient"]:
+        del rep["transient"][spec]["pick_recovered"], rep["transient"][spec]["release_recovered"]
     # A DOB at (nearly) zero error: the excess in mm, no multiple; sweep values where the DOB
     # is below the floor are left out of the worst multiple.
     rep["policies"][1]["steady_pos_err_mm_mean"] = 0.1
