@@ -341,8 +341,8 @@ def recipes(report: dict[str, Any]) -> list[dict[str, Any]]:
                 g[f"{kind}_peak_vs_dob_worst"] = float(np.max(peaks)) / ref - 1.0
                 # Episodes back within 1 cm after the event: the worst seed's and the DOB's.
                 counts = [
-                    (trans.get(spec, {}).get(f"{kind}_recovered"), trans.get(spec, {}).get(f"{kind}_episodes"))
-                    for spec in [r["policy"] for r in rows] + [dob["policy"]]
+                    (t.get(f"{kind}_recovered"), t.get(f"{kind}_episodes"))
+                    for t in (trans.get(spec, {}) for spec in [r["policy"] for r in rows] + [dob["policy"]])
                 ]
                 if all(k is not None and n for k, n in counts):
                     *mine, ref_count = counts
@@ -421,13 +421,9 @@ def recipe_table(report: dict[str, Any]) -> str:
                 else "–"
             )
         if recovered:
-
-            def frac(kn: list[int]) -> str:
-                return f"{kn[0]}/{kn[1]}"
-
             cells.append(
-                f"{', '.join(frac(r[f'{k}_recovered_worst']) for k in recovered)} "
-                f"({', '.join(frac(r[f'{k}_recovered_dob']) for k in recovered)})"
+                f"{', '.join('{}/{}'.format(*r[f'{k}_recovered_worst']) for k in recovered)} "
+                f"({', '.join('{}/{}'.format(*r[f'{k}_recovered_dob']) for k in recovered)})"
                 if all(f"{k}_recovered_worst" in r for k in recovered)
                 else "–"
             )

@@ -200,8 +200,7 @@ impl Call for FmrlcController {
 fn bench_euler_trig(g: &mut BenchmarkGroup<'_, WallTime>, qs: &[[f64; 8]]) {
     let angles: Vec<f64> = qs.iter().flat_map(|q| [q[3], q[4], q[5], 0.0]).collect();
     let (ulps, differ) = proto::max_ulps(&angles);
-    let mut wide: Vec<f64> = (0..400_000).map(|i| -40.0 + 8e-5 * f64::from(i)).collect();
-    wide.truncate(wide.len() / 4 * 4);
+    let wide: Vec<f64> = (0..400_000).map(|i| -40.0 + 8e-5 * f64::from(i)).collect();
     let (ulps_wide, differ_wide) = proto::max_ulps(&wide);
     println!(
         "proto::sin_cos4 against f64::sin_cos: the loop's {} angles within {ulps} ulp ({differ} of {} results differ); {} angles on [-40, 40) within {ulps_wide} ulp ({differ_wide} differ)",
