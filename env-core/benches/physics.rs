@@ -19,9 +19,8 @@ use quadmanip_core::dynamics::{
     GenVec, Inputs, ModelAt, State, Wrench, crba, rk4_step, rollout, state_derivative,
 };
 use quadmanip_core::kinematics::EulerTrig;
+use quadmanip_core::math;
 use quadmanip_core::sim::{Sim, SimConfig};
-
-mod proto;
 
 fn state() -> State {
     State::new(
@@ -191,23 +190,11 @@ impl Call for FmrlcController {
     }
 }
 
-/// The angles' trigonometry of a DOB call (`EulerTrig::of`, three `sincos` calls) on the
-/// measurements `qs` of a closed loop, against the four-lane polynomial prototype of
-/// `proto::sin_cos4` on the same angles: what an own vectorised `sin_cos` would save per call
-/// (issue #15). The prototype's distance from the library's results is printed first. It is
-/// timed inlined in the baseline build and through its AVX2 dispatch (a call across the
-/// `#[target_feature]` boundary, as a DOB outside an AVX2 region would make it).
+/// The angles' trigonometry of a DOB call (`EulerTrig::of`: three [`math::sin_cos`]) on the
+/// measurements `qs` of a closed loop, against the C library's `sincos` on the same angles
+/// (what the crate called before it had its own, issue #15), and the four-lane form the
+/// grouped physics uses, [`math::sin_cos_lanes`], on the three angles and a zero.
 fn bench_euler_trig(g: &mut BenchmarkGroup<'_, WallTime>, qs: &[[f64; 8]]) {
-    let angles: Vec<f64> = qs.iter().flat_map(|q| [q[3], q[4], q[5], 0.0]).collect();
-    let (ulps, differ) = proto::max_ulps(&angles);
-    let wide: Vec<f64> = (0..400_000).map(|i| -40.0 + 8e-5 * f64::from(i)).collect();
-    let (ulps_wide, differ_wide) = proto::max_ulps(&wide);
-    println!(
-        "proto::sin_cos4 against f64::sin_cos: the loop's {} angles within {ulps} ulp ({differ} of {} results differ); {} angles on [-40, 40) within {ulps_wide} ulp ({differ_wide} differ)",
-        angles.len() / 4 * 3,
-        angles.len() / 4 * 6,
-        wide.len(),
-    );
     let n = qs.len();
     // The next recorded measurement, without a division per call.
     let next = |i: &mut usize| {
@@ -217,22 +204,23 @@ fn bench_euler_trig(g: &mut BenchmarkGroup<'_, WallTime>, qs: &[[f64; 8]]) {
         }
         black_box(&qs[*i])
     };
-    g.bench_function("euler_trig_libm", |b| {
+    g.bench_function("euler_trig", |b| {
         let mut i = 0;
         b.iter(|| EulerTrig::of(next(&mut i)))
     });
-    g.bench_function("euler_trig_poly4_prototype", |b| {
+    g.bench_function("euler_trig_c_library", |b| {
         let mut i = 0;
+        #[allow(clippy::disallowed_methods)]
         b.iter(|| {
             let q = next(&mut i);
-            proto::sin_cos4_dispatch([q[3], q[4], q[5], 0.0])
+            [q[3].sin_cos(), q[4].sin_cos(), q[5].sin_cos()]
         })
     });
-    g.bench_function("euler_trig_poly4_prototype_baseline_isa", |b| {
+    g.bench_function("euler_trig_lanes", |b| {
         let mut i = 0;
         b.iter(|| {
             let q = next(&mut i);
-            proto::sin_cos4([q[3], q[4], q[5], 0.0])
+            math::sin_cos_lanes([q[3], q[4], q[5], 0.0])
         })
     });
     g.bench_function("euler_trig_overhead", |b| {

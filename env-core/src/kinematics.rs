@@ -14,6 +14,7 @@
 //! in cases 2 and 3 ψ is the caller's preference (default 0). The position follows from
 //! eqs. (11)–(13). Malformed or unreachable targets are errors, never NaN.
 
+use crate::math;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
@@ -104,10 +105,12 @@ impl EulerTrig {
     /// Of `q = [X, Y, Z, φ, θ, ψ, θ1, θ2]`.
     #[inline]
     pub fn of(q: &[f64; 8]) -> Self {
+        // One pass over four lanes (the fourth unused): each lane is `math::sin_cos` of it.
+        let (s, c) = math::sin_cos_lanes([q[3], q[4], q[5], 0.0]);
         Self {
-            phi: q[3].sin_cos(),
-            theta: q[4].sin_cos(),
-            psi: q[5].sin_cos(),
+            phi: (s[0], c[0]),
+            theta: (s[1], c[1]),
+            psi: (s[2], c[2]),
         }
     }
 
@@ -121,9 +124,9 @@ impl EulerTrig {
 /// Z-Y-X Euler angles `[φ, θ, ψ]` of a rotation; θ ∈ [−π/2, π/2].
 #[inline]
 pub fn euler_zyx(r: &Matrix3<f64>) -> [f64; 3] {
-    let theta = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
-    let phi = r[(2, 1)].atan2(r[(2, 2)]);
-    let psi = r[(1, 0)].atan2(r[(0, 0)]);
+    let theta = math::asin((-r[(2, 0)]).clamp(-1.0, 1.0));
+    let phi = math::atan2(r[(2, 1)], r[(2, 2)]);
+    let psi = math::atan2(r[(1, 0)], r[(0, 0)]);
     [phi, theta, psi]
 }
 
@@ -131,7 +134,7 @@ pub fn euler_zyx(r: &Matrix3<f64>) -> [f64; 3] {
 #[inline]
 pub fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
     let c = ((a.transpose() * b).trace() - 1.0) / 2.0;
-    c.clamp(-1.0, 1.0).acos()
+    math::acos(c.clamp(-1.0, 1.0))
 }
 
 /// The rotation vector (axis × angle, rad) of a rotation matrix. Where rounding puts the
@@ -139,7 +142,18 @@ pub fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
 /// form `vee(R − Rᵀ)/2` is exact to O(θ³).
 #[inline]
 pub fn rotation_vector(r: &Matrix3<f64>) -> Vector3<f64> {
-    let v = nalgebra::Rotation3::from_matrix_unchecked(*r).scaled_axis();
+    // nalgebra's `Rotation3::scaled_axis`, operation for operation, with the crate's `acos`.
+    let axis = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    );
+    let sq = axis.norm_squared();
+    let v = if sq > f64::EPSILON * f64::EPSILON {
+        axis / sq.sqrt() * math::acos((r[(0, 0)] + r[(1, 1)] + r[(2, 2)] - 1.0) / 2.0)
+    } else {
+        Vector3::zeros()
+    };
     if v.iter().all(|x| x.is_finite()) {
         v
     } else {
@@ -306,20 +320,20 @@ pub fn ik(model: &Model, target: &Pose, opts: IkOptions) -> Result<([f64; 6], Ik
     }
     let (r11, r12, r13) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
     let (r23, r31, r32, r33) = (r[(1, 2)], r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-    let (psi, theta1, theta2, case) = if r13.hypot(r23) > DEGENERATE_TOL {
+    let (psi, theta1, theta2, case) = if math::hypot(r13, r23) > DEGENERATE_TOL {
         let sgn = if opts.upper_branch { -1.0 } else { 1.0 };
         let s1 = sgn * (1.0 - r33 * r33).max(0.0).sqrt();
-        let theta1 = s1.atan2(r33); // eq. (6)
-        let psi = (sgn * r13).atan2(-sgn * r23); // eq. (7)
-        let theta2 = (sgn * r32).atan2(-sgn * r31); // eq. (8)
+        let theta1 = math::atan2(s1, r33); // eq. (6)
+        let psi = math::atan2(sgn * r13, -sgn * r23); // eq. (7)
+        let theta2 = math::atan2(sgn * r32, -sgn * r31); // eq. (8)
         (psi, theta1, theta2, IkCase::General)
     } else if r33 > 0.0 {
         let psi = opts.psi.unwrap_or(0.0);
-        let sum = r11.atan2(r12); // eq. (9)
+        let sum = math::atan2(r11, r12); // eq. (9)
         (psi, 0.0, wrap_angle(sum - psi), IkCase::ThetaOneZero)
     } else {
         let psi = opts.psi.unwrap_or(0.0);
-        let diff = r11.atan2(r12); // eq. (10)
+        let diff = math::atan2(r11, r12); // eq. (10)
         (
             psi,
             std::f64::consts::PI,
@@ -395,7 +409,7 @@ mod tests {
     fn eq5(model: &Model, x: f64, y: f64, z: f64, psi: f64, t1: f64, t2: f64) -> Pose {
         let a = &model.config.arm;
         let (l0, l1, l2) = (a.l0, a.l1, a.l2);
-        let (s, c) = (f64::sin, f64::cos);
+        let (s, c) = (math::sin, math::cos);
         let rot = Matrix3::new(
             c(psi) * s(t2) + c(t1) * c(t2) * s(psi),
             c(psi) * c(t2) - c(t1) * s(psi) * s(t2),

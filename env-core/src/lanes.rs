@@ -7,8 +7,9 @@
 //! lane of a grouped computation is bit for bit the single-env computation of that env. The
 //! compiler turns the lane loops into vector instructions: SSE2 pairs on baseline x86-64, AVX2
 //! inside the `#[target_feature]` entry point of [`crate::dynamics::group`], chosen at run
-//! time. Transcendental functions (`sin`, `cos`, `exp`) are called lane by lane through
-//! the same libm as the scalar path, which keeps them bitwise equal too.
+//! time. The transcendental functions are the crate's own ([`crate::math`]): `sin_cos` one
+//! branch-free pass over the lanes, `exp` lane by lane, each lane bit for bit the scalar
+//! function of it.
 //!
 //! Branches become masks: [`Real::select`] picks per lane, [`Mask`] combines lane predicates.
 
@@ -16,6 +17,8 @@ use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
 use num_traits::{One, Zero};
+
+use crate::math;
 
 /// A per-lane predicate: `bool` for `f64`, [`LaneMask<N>`] for [`Lanes<N>`].
 pub trait Mask: Copy + Debug + PartialEq {
@@ -73,9 +76,9 @@ pub trait Real:
     fn splat(v: f64) -> Self;
     /// Square root per lane.
     fn sqrt(self) -> Self;
-    /// `eˣ` per lane (libm).
+    /// `eˣ` per lane ([`crate::math::exp`]).
     fn exp(self) -> Self;
-    /// `(sin, cos)` per lane (libm).
+    /// `(sin, cos)` per lane ([`crate::math::sin_cos`]).
     fn sin_cos(self) -> (Self, Self);
     /// `f64::min` per lane.
     fn min(self, o: Self) -> Self;
@@ -104,11 +107,11 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        f64::exp(self)
+        math::exp(self)
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        f64::sin_cos(self)
+        math::sin_cos(self)
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
@@ -251,15 +254,12 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        self.map(f64::exp)
+        self.map(math::exp)
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        let sc = self.0.map(f64::sin_cos);
-        (
-            Lanes(std::array::from_fn(|i| sc[i].0)),
-            Lanes(std::array::from_fn(|i| sc[i].1)),
-        )
+        let (s, c) = math::sin_cos_lanes(self.0);
+        (Lanes(s), Lanes(c))
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
@@ -333,9 +333,9 @@ mod tests {
             let m = Real::lt(a, b);
             let pick = Lanes::select(m, a, b);
             for i in 0..4 {
-                assert!(same(s.0[i], a.0[i].sin()) && same(c.0[i], a.0[i].cos()));
+                assert!(same(s.0[i], math::sin(a.0[i])) && same(c.0[i], math::cos(a.0[i])));
                 assert!(same(Real::sqrt(a).0[i], a.0[i].sqrt()));
-                assert!(same(Real::exp(a).0[i], a.0[i].exp()));
+                assert!(same(Real::exp(a).0[i], math::exp(a.0[i])));
                 assert!(same((-a).0[i], -a.0[i]));
                 assert_eq!(m.0[i], a.0[i] < b.0[i]);
                 assert!(same(

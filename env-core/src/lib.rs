@@ -12,7 +12,9 @@
 //! - [`control`]: quintic trajectories, the DOB controller (eqs. 15–21), FMRLC (the paper's
 //!   comparison controller), the mixer;
 //! - [`scenario`]: the paper's §5 pick/release scenario and its summary;
-//! - [`task`], [`env`], [`batch`]: the RL tasks, one environment, and the vectorised batch.
+//! - [`task`], [`env`], [`batch`]: the RL tasks, one environment, and the vectorised batch;
+//! - [`math`]: the elementary functions, the same bits on every machine;
+//! - [`lanes`]: the number types of the single-env and the grouped physics.
 //!
 //! The crate has no Python, network or async dependency.
 
@@ -26,6 +28,7 @@ pub mod error;
 pub mod eval;
 pub mod kinematics;
 pub mod lanes;
+pub mod math;
 pub mod model;
 pub mod output;
 pub mod render;

@@ -3,6 +3,8 @@
 //! of a batch, and the measurement noise of a run, is reproducible bit for bit on any machine
 //! and thread count.
 
+use crate::math;
+
 /// xoshiro256++ generator (Blackman & Vigna).
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Rng {
@@ -89,7 +91,7 @@ impl Rng {
             let v = 2.0 * self.uniform() - 1.0;
             let s = u * u + v * v;
             if s > 0.0 && s < 1.0 {
-                let m = (-2.0 * s.ln() / s).sqrt();
+                let m = (-2.0 * math::ln(s) / s).sqrt();
                 self.spare_normal = Some((v * m).to_bits());
                 return u * m;
             }

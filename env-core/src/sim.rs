@@ -9,6 +9,7 @@
 //! or leaves the [`DivergenceLimits`], fails with [`Error::Diverged`] and leaves the state at
 //! its last good value.
 
+use crate::math;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
@@ -230,7 +231,7 @@ impl Sim {
         let f0 = self.thrust;
         let inputs_at = |s: f64| {
             if lag {
-                let k = (-s / tm).exp();
+                let k = math::exp(-s / tm);
                 let mut u = sat;
                 for (f, start) in u.rotor.iter_mut().zip(f0) {
                     *f += (start - *f) * k;
@@ -397,7 +398,7 @@ mod tests {
         // After one time constant 1 − 1/e of the step is reached.
         let reached = s.rotor_thrust()[0] - f0;
         assert!(
-            (reached - (1.0 - (-1.0f64).exp())).abs() < 1e-9,
+            (reached - (1.0 - math::exp(-1.0f64))).abs() < 1e-9,
             "{reached}"
         );
         // What the plant applies is the lagged thrust, not the command.

@@ -11,6 +11,7 @@
 //! The types are generic over the [`Real`] lane type (default `f64`): the dynamics run one
 //! env on `f64` and a group of envs on [`crate::lanes::Lanes`] through the same code.
 
+use crate::math;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::lanes::Real;
@@ -339,7 +340,7 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 /// Rotation about x by `a`.
 #[inline]
 pub fn rot_x(a: f64) -> Matrix3<f64> {
-    rot_x_sc(a.sin_cos())
+    rot_x_sc(math::sin_cos(a))
 }
 
 /// [`rot_x`] from the angle's `(sin, cos)`.
@@ -351,7 +352,7 @@ pub fn rot_x_sc((s, c): (f64, f64)) -> Matrix3<f64> {
 /// Rotation about y by `a`.
 #[inline]
 pub fn rot_y(a: f64) -> Matrix3<f64> {
-    rot_y_sc(a.sin_cos())
+    rot_y_sc(math::sin_cos(a))
 }
 
 /// [`rot_y`] from the angle's `(sin, cos)`.
@@ -363,7 +364,7 @@ pub fn rot_y_sc((s, c): (f64, f64)) -> Matrix3<f64> {
 /// Rotation about z by `a`.
 #[inline]
 pub fn rot_z(a: f64) -> Matrix3<f64> {
-    rot_z_sc(a.sin_cos())
+    rot_z_sc(math::sin_cos(a))
 }
 
 /// [`rot_z`] from the angle's `(sin, cos)`.

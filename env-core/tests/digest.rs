@@ -1,8 +1,9 @@
 //! Bit-level guard of the env layer: a digest of everything a batch outputs (observations,
 //! rewards, flags, reward terms, episode statistics, reference actions) over fixed rollouts of
 //! every task × action mode. A refactor must leave these bits alone; a change that alters
-//! them on purpose (a task version bump) records the new digests here and says why in its
-//! commit and in CHANGELOG.md.
+//! them on purpose (a task version bump; once, the crate's own elementary functions, which
+//! moved last bits without changing what any task computes) records the new digests here and
+//! says why in its commit and in CHANGELOG.md.
 
 #![allow(clippy::unwrap_used)]
 
@@ -102,28 +103,29 @@ fn digest(task: TaskKind, mode: ActionMode, controller: &str) -> (u64, [usize; 3
     (h.0, seen)
 }
 
-/// Recorded on the `-v1` tasks at commit 2ea1db7 (the benchmark issue's final state);
-/// `Trajectory-v0` when it was added.
+/// Recorded on the `-v1` tasks at commit 2ea1db7 (the benchmark issue's final state) and
+/// `Trajectory-v0` when it was added; recorded again when the elementary functions became the
+/// crate's own (`quadmanip_core::math`, issue #15), the only change between.
 const DIGESTS: [(TaskKind, ActionMode, u64); 12] = [
-    (TaskKind::Reach, ActionMode::Motor, 0xd6f6a9aa7a1a6592),
-    (TaskKind::Reach, ActionMode::Dob, 0xa2d3c96a907b9c83),
-    (TaskKind::Reach, ActionMode::Setpoint, 0x9750cbc19945b41d),
-    (TaskKind::PickPlace, ActionMode::Motor, 0x172a101f540e277d),
-    (TaskKind::PickPlace, ActionMode::Dob, 0xd9ed753a7b053814),
+    (TaskKind::Reach, ActionMode::Motor, 0xa59d2c3bb43ffc7a),
+    (TaskKind::Reach, ActionMode::Dob, 0x0293f6add86a28e8),
+    (TaskKind::Reach, ActionMode::Setpoint, 0x0738869361b65f10),
+    (TaskKind::PickPlace, ActionMode::Motor, 0x45055860391ebb04),
+    (TaskKind::PickPlace, ActionMode::Dob, 0x4ef6c6785eabac3b),
     (
         TaskKind::PickPlace,
         ActionMode::Setpoint,
-        0x0f78c85598171068,
+        0x74c92c73d4b3b49b,
     ),
-    (TaskKind::Track, ActionMode::Motor, 0xaf599c1e2d7fc954),
-    (TaskKind::Track, ActionMode::Dob, 0x3b40e71a3bee1f54),
-    (TaskKind::Track, ActionMode::Setpoint, 0xc4e1e5b6630f0b5f),
-    (TaskKind::Trajectory, ActionMode::Motor, 0x427168f0a390322c),
-    (TaskKind::Trajectory, ActionMode::Dob, 0x72cbe1c576e0e736),
+    (TaskKind::Track, ActionMode::Motor, 0x2cb4c16160c44ad9),
+    (TaskKind::Track, ActionMode::Dob, 0x51b1f666989e9237),
+    (TaskKind::Track, ActionMode::Setpoint, 0x867534bf294dc62c),
+    (TaskKind::Trajectory, ActionMode::Motor, 0xd78f1b8c5888a2f1),
+    (TaskKind::Trajectory, ActionMode::Dob, 0xffdc5f0e6b8097a3),
     (
         TaskKind::Trajectory,
         ActionMode::Setpoint,
-        0xbe6080d213893a2f,
+        0x561886c4d5ecc02b,
     ),
 ];
 
@@ -153,12 +155,13 @@ fn every_output_bit_of_every_task_and_mode_is_unchanged() {
 }
 
 /// `setpoint` mode with the FMRLC tracking the set points (the only mode that uses it),
-/// recorded at commit 589561b (session 10) before the FMRLC's rule evaluation was reworked.
+/// recorded at commit 589561b (session 10) before the FMRLC's rule evaluation was reworked,
+/// and again with the crate's own elementary functions.
 const FMRLC_DIGESTS: [(TaskKind, u64); 4] = [
-    (TaskKind::Reach, 0x26e8b4b91b6fe7fe),
-    (TaskKind::PickPlace, 0x2b79a5b0ced6036a),
-    (TaskKind::Track, 0x2f6d6bd3b403a225),
-    (TaskKind::Trajectory, 0x46ce604061770d4e),
+    (TaskKind::Reach, 0x355ef1754efde3ca),
+    (TaskKind::PickPlace, 0xa8cdede5f68e48aa),
+    (TaskKind::Track, 0x3ce6763984d1c55e),
+    (TaskKind::Trajectory, 0xc67d5b5574418714),
 ];
 
 #[test]

@@ -7,6 +7,7 @@
 use nalgebra::Vector3;
 use quadmanip_core::dynamics::group::{PlantLanes, rk4_step_group, rollout_batch};
 use quadmanip_core::dynamics::{Inputs, ModelAt, State, Wrench, rk4_step, rollout};
+use quadmanip_core::math;
 use quadmanip_core::model::{Model, PlantConfig};
 
 /// A deterministic stream in [-1, 1) (splitmix64).
@@ -87,7 +88,7 @@ fn episode<const N: usize>(seed: u64, steps: usize) -> usize {
         let ext: [Wrench; N] = std::array::from_fn(|l| {
             if l % 2 == 1 {
                 Wrench {
-                    force_world: Vector3::new(0.3 * (k as f64 * 1e-3).sin(), 0.1, -0.05),
+                    force_world: Vector3::new(0.3 * math::sin(k as f64 * 1e-3), 0.1, -0.05),
                     torque_world: Vector3::new(0.0, 0.01, 0.002 * l as f64),
                 }
             } else {

@@ -6,6 +6,7 @@
 use quadmanip_core::batch::{AutoReset, Batch};
 use quadmanip_core::control::DobGains;
 use quadmanip_core::env::{ActionMode, EnvConfig, MotorCenter};
+use quadmanip_core::math;
 use quadmanip_core::rng::Rng;
 use quadmanip_core::task::TaskKind;
 
@@ -281,8 +282,8 @@ fn the_precision_term_is_its_formula_and_bounded() {
             let info = b.info(i).unwrap();
             let t = info.reward_terms;
             let (e, o) = (info.pos_err, info.ori_err);
-            let coarse = 0.5 * ((-e / 0.1).exp() + (-o / 0.3).exp());
-            let fine = 0.5 * ((-e / 0.01).exp() + (-o / 0.05).exp());
+            let coarse = 0.5 * (math::exp(-e / 0.1) + math::exp(-o / 0.3));
+            let fine = 0.5 * (math::exp(-e / 0.01) + math::exp(-o / 0.05));
             let want = 2.0 * (coarse + fine) / 2.0;
             assert!((t.precision - want).abs() <= 1e-15 * want.max(1.0));
             assert!((0.0..=2.0).contains(&t.precision));
@@ -427,7 +428,7 @@ fn fine_error_entries_are_tanh_of_the_goal_errors() {
                 let j = a.spec().obs_names.iter().position(|n| n == name).unwrap();
                 assert!(j < OBS_BASE);
                 let s = if *length { 0.02 } else { 0.05 };
-                let want = (f64::from(oa[j]) / s).tanh() as f32;
+                let want = math::tanh(f64::from(oa[j]) / s) as f32;
                 assert_eq!(ob[da + k].to_bits(), want.to_bits(), "{name}");
             }
         }
@@ -482,7 +483,7 @@ fn heading_frame_entries_are_the_world_ones_turned_by_minus_psi() {
             assert_eq!(oa, &ob[..da]);
             let f = |k: usize| f64::from(ob[k]);
             let (s, c) = (f(sp), f(cp));
-            yaws.push(s.atan2(c));
+            yaws.push(math::atan2(s, c));
             let h = &ob[da..];
             let g = |k: usize| f64::from(h[k]);
             for (hx, hy, wx, wy) in [(0, 1, ex, ey), (2, 3, vx, vy)] {
@@ -491,7 +492,7 @@ fn heading_frame_entries_are_the_world_ones_turned_by_minus_psi() {
                 assert!((s * g(hx) + c * g(hy) - f(wy)).abs() < 1e-5 * scale);
             }
             for k in 0..2 {
-                assert!((f64::tanh(g(k) / 0.02) - g(4 + k)).abs() < 1e-5);
+                assert!((math::tanh(g(k) / 0.02) - g(4 + k)).abs() < 1e-5);
             }
         }
     }
@@ -688,7 +689,7 @@ fn the_residual_washout_passes_steps_and_fades_constant_corrections() {
         batch(plain, 1, 5),
     );
     let dt = with.spec().control_dt;
-    let alpha = 1.0 - (-dt / tau).exp();
+    let alpha = 1.0 - math::exp(-dt / tau);
     let (mut early, mut saved) = (0.0f64, None);
     for k in 1..=500 {
         with.step(&act).unwrap();
@@ -787,7 +788,7 @@ fn a_heading_frame_residual_acts_along_the_heading() {
     };
     let mut turned = 0;
     for ((hx, hy, psi), (wx, wy, _)) in shift(&cfg).into_iter().zip(shift(&plain)) {
-        let (s, c) = psi.sin_cos();
+        let (s, c) = math::sin_cos(psi);
         let e = ((hx - r / kp * c).powi(2) + (hy - r / kp * s).powi(2)).sqrt();
         assert!(
             e < 0.1 * r / kp,
@@ -846,7 +847,7 @@ fn the_dob_disturbance_entries_show_an_unseen_payload() {
         (0..6)
             .map(|k| {
                 let s = if k < 3 { scale[0] } else { scale[1] };
-                ((tau[k] - g[ZETA_INDEX[k]]) / (dob.gains.mn_zeta[k] * s)).tanh() as f32
+                math::tanh((tau[k] - g[ZETA_INDEX[k]]) / (dob.gains.mn_zeta[k] * s)) as f32
             })
             .collect()
     };
@@ -891,7 +892,7 @@ fn the_dob_disturbance_entries_show_an_unseen_payload() {
 #[test]
 fn privileged_entries_are_the_simulators_truth() {
     use quadmanip_core::env::PRIVILEGED_ENTRIES;
-    let sq = |x: f64, s: f64| (x / s).tanh() as f32;
+    let sq = |x: f64, s: f64| math::tanh(x / s) as f32;
     let nominal = EnvConfig::new(TaskKind::PickPlace, ActionMode::Setpoint);
     let mut random = nominal.clone();
     random.randomization.mass_scale = [1.1, 1.1];
@@ -939,8 +940,8 @@ fn privileged_entries_are_the_simulators_truth() {
                 assert_eq!(p[23], sq(0.01, 0.02));
                 assert!((p[24] - sq(0.02 + 0.01, 0.05)).abs() < 1e-6, "{}", p[24]);
                 let back = |v: f32, s: f64| f64::from(v).atanh() * s;
-                let force = back(p[25], 1.0).hypot(back(p[26], 1.0));
-                let air = back(p[28], 5.0).hypot(back(p[29], 5.0));
+                let force = math::hypot(back(p[25], 1.0), back(p[26], 1.0));
+                let air = math::hypot(back(p[28], 5.0), back(p[29], 5.0));
                 assert!((force - 0.2).abs() < 1e-5 && p[27] == 0.0, "{force}");
                 assert!((air - 1.0).abs() < 1e-4 && p[30] == 0.0, "{air}");
             }
@@ -1072,7 +1073,7 @@ fn continuous_angle_errors_follow_a_turn_through_pi() {
     for i in 0..n {
         let o = &o0[i * d..(i + 1) * d];
         let e0 = f64::from(o[ipsi]);
-        let psi0 = f64::from(o[at("sin_psi")]).atan2(f64::from(o[at("cos_psi")]));
+        let psi0 = math::atan2(f64::from(o[at("sin_psi")]), f64::from(o[at("cos_psi")]));
         let target = psi0 + e0 - e0.signum() * (PI + 0.8);
         turning[i] = e0.abs() > 0.9;
         let half = [3.0, 3.0, 1.5];
@@ -1290,7 +1291,7 @@ fn the_residual_gate_opens_at_the_payload_events_and_closes_after() {
                 } else if s >= open + fade - 1e-9 {
                     0.0
                 } else {
-                    0.5 * (1.0 + (std::f64::consts::PI * (s - open) / fade).cos())
+                    0.5 * (1.0 + math::cos(std::f64::consts::PI * (s - open) / fade))
                 };
                 assert!((g - want).abs() < 1e-6, "t {t}: gate {g} vs {want}");
             }
@@ -1421,8 +1422,8 @@ fn the_event_clock_counts_from_each_payload_event() {
             None => assert_eq!(c, 0.0, "t {t}: before the pick"),
             Some(e) => {
                 // Within two physics steps (1 ms each) of the event, in f32.
-                let want = (-(t - e) / tau).exp();
-                let slack = want * (2e-3 / tau).exp_m1() + 1e-6;
+                let want = math::exp(-(t - e) / tau);
+                let slack = want * math::exp_m1(2e-3 / tau) + 1e-6;
                 assert!((c - want).abs() <= slack, "t {t}: clock {c} vs {want}");
             }
         }
@@ -1482,7 +1483,7 @@ fn the_load_reference_feeds_the_payload_forward_as_the_dob_lacks_it() {
         // Just after either event: the load at the observed pose, through the gains.
         let first = [6.0, 9.0].iter().find(|e| t > **e && t < **e + dt + 1e-9);
         if let Some(&e) = first {
-            let psi = f64::from(o[at("sin_psi")]).atan2(f64::from(o[at("cos_psi")]));
+            let psi = math::atan2(f64::from(o[at("sin_psi")]), f64::from(o[at("cos_psi")]));
             let q = [
                 o[at("X")],
                 o[at("Y")],
@@ -1516,7 +1517,8 @@ fn the_load_reference_feeds_the_payload_forward_as_the_dob_lacks_it() {
             .into_iter()
             .enumerate()
             {
-                let want = sign * (full[i] - empty[i]) / mn * (-g * (since + dt / 2.0)).exp() / s;
+                let want =
+                    sign * (full[i] - empty[i]) / mn * math::exp(-g * (since + dt / 2.0)) / s;
                 let got = f64::from(r[[2, 4, 5][ch]]);
                 assert!(
                     (got - want).abs() <= 0.02 * want.abs() + 1e-4,
@@ -1534,7 +1536,7 @@ fn the_load_reference_feeds_the_payload_forward_as_the_dob_lacks_it() {
         }
         // While held and past the first step, each ζ entry decays by e^(−g·Δt) per step.
         if let (Some(p), true) = (&prev, t > 6.0 + 2.0 * dt && t < 9.0 - 1e-9) {
-            let want = f64::from(p[2]) * (-gains.g_zeta[2] * dt).exp();
+            let want = f64::from(p[2]) * math::exp(-gains.g_zeta[2] * dt);
             assert!(
                 (f64::from(r[2]) - want).abs() <= 0.02 * want.abs() + 1e-5,
                 "t {t}: {} vs {want}",

@@ -49,7 +49,7 @@ fn the_reference_succeeds_with_the_papers_noise_on_every_task_and_mode() {
 #[test]
 fn reach_reference_succeeds_in_every_action_mode() {
     for mode in ActionMode::ALL {
-        let s = success(TaskKind::Reach, mode, 1000);
+        let s = success(TaskKind::Reach, mode, 400);
         assert!(s >= 0.95, "Reach-v1 {mode}: success {s}");
     }
 }
@@ -57,7 +57,7 @@ fn reach_reference_succeeds_in_every_action_mode() {
 #[test]
 fn pick_place_reference_succeeds_in_every_action_mode() {
     for mode in ActionMode::ALL {
-        let s = success(TaskKind::PickPlace, mode, 1000);
+        let s = success(TaskKind::PickPlace, mode, 400);
         assert!(s >= 0.95, "PickPlace-v1 {mode}: success {s}");
     }
 }

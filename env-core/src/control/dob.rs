@@ -17,6 +17,7 @@
 //! `n_b = E(φ,θ)⁻ᵀ [τ_φ, τ_θ, τ_ψ]` (the generalised Euler torques mapped through the
 //! Euler-rate matrix `ω_b = E η̇`), and the [mixer](super::mixer) distributes them.
 
+use crate::math;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -229,7 +230,7 @@ impl DobChannel {
     #[inline]
     pub fn estimate_velocity(&mut self, q: f64, dt: f64) -> f64 {
         if self.alpha_for != [self.gv, dt] {
-            self.alpha = 1.0 - (-self.gv * dt).exp();
+            self.alpha = 1.0 - math::exp(-self.gv * dt);
             self.alpha_for = [self.gv, dt];
         }
         let step = self.alpha * (q - self.filtered);
@@ -513,7 +514,7 @@ pub(crate) fn paper_order_velocities(zeta: &[f64; 6], sigma: &[DobChannel; 2]) -
 /// where `ω_b = E η̇` maps the Z-Y-X Euler rates to the body rates: the same power,
 /// `n_b · ω_b = τ_η · η̇`.
 pub fn body_torque(phi: f64, theta: f64, tau_euler: &Vector3<f64>) -> Vector3<f64> {
-    body_torque_sc(phi.sin_cos(), theta.sin_cos(), tau_euler)
+    body_torque_sc(math::sin_cos(phi), math::sin_cos(theta), tau_euler)
 }
 
 /// [`body_torque`] from `(sin φ, cos φ)` and `(sin θ, cos θ)` (so that a caller that has
@@ -648,7 +649,7 @@ fn sigma_loop_with(
     let r2 = sigma_ref[0] * sigma_ref[0] + sigma_ref[1] * sigma_ref[1];
     let mut tilt_limited = false;
     if r2.is_nan() || r2 >= 0.99 * gains.max_tilt * gains.max_tilt {
-        let tilt = sigma_ref[0].hypot(sigma_ref[1]);
+        let tilt = math::hypot(sigma_ref[0], sigma_ref[1]);
         tilt_limited = tilt > gains.max_tilt;
         if tilt_limited {
             let s = gains.max_tilt / tilt;
@@ -722,7 +723,7 @@ mod tests {
         let mut filtered = 0.0;
         for k in 1..=200 {
             filtered += ch.estimate_velocity(1.0, dt) * dt;
-            let want = 1.0 - (-gv * f64::from(k) * dt).exp();
+            let want = 1.0 - math::exp(-gv * f64::from(k) * dt);
             assert!(
                 (filtered - want).abs() < 1e-12,
                 "step {k}: {filtered} vs {want}"
@@ -788,7 +789,7 @@ mod tests {
             );
             let [theta, phi] = out.sigma_ref;
             let thrust_dir = rot_zyx(phi, theta, psi) * Vector3::z();
-            let f = thrust_dir * fz / (phi.cos() * theta.cos());
+            let f = thrust_dir * fz / (math::cos(phi) * math::cos(theta));
             // Second order in the tilt (≤ 0.026 rad here): within 0.1 % of |F_Z|.
             assert!(
                 (f.x - fx).abs() < 1e-3 * fz && (f.y - fy).abs() < 1e-3 * fz,
@@ -815,8 +816,8 @@ mod tests {
                 }
             };
             let tau = Vector3::new(pick(&mut rng, 0), pick(&mut rng, 1), pick(&mut rng, 2));
-            let (sp, cp) = phi.sin_cos();
-            let (st, ct) = theta.sin_cos();
+            let (sp, cp) = math::sin_cos(phi);
+            let (st, ct) = math::sin_cos(theta);
             swapped += usize::from((sp * ct).abs() > cp.abs());
             let want = solve_et_lu([sp, cp, st, ct], &tau);
             let got = body_torque_sc((sp, cp), (st, ct), &tau);
@@ -864,8 +865,8 @@ mod tests {
                 rng.uniform_in(-2.0, 2.0),
             );
             // ω_b of Z-Y-X Euler rates, written out.
-            let (sp, cp) = phi.sin_cos();
-            let (st, ct) = theta.sin_cos();
+            let (sp, cp) = math::sin_cos(phi);
+            let (st, ct) = math::sin_cos(theta);
             let omega = Vector3::new(
                 eta_dot.x - eta_dot.z * st,
                 eta_dot.y * cp + eta_dot.z * sp * ct,

@@ -1,6 +1,7 @@
 //! Composite-rigid-body algorithm (Featherstone, Table 6.2): the joint-space inertia matrix
 //! `M(q)` of eq. (14) in the ν order, and its form in the paper's coordinates.
 
+use crate::math;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::{ArmTransforms, MassMatrix, ModelAt, Plant, arm_transforms};
@@ -128,8 +129,8 @@ pub fn paper_jacobian_dot_times_qdot(q: &[f64; 8], qdot: &[f64; 8]) -> super::Ge
     let (dphi, dtheta) = (qdot[3], qdot[4]);
     let eta_dot = Vector3::new(qdot[3], qdot[4], qdot[5]);
     let r = rot_zyx(phi, theta, psi);
-    let (sp, cp) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = math::sin_cos(phi);
+    let (st, ct) = math::sin_cos(theta);
     let e = Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct);
     let omega = e * eta_dot;
     let v_b = r.transpose() * Vector3::new(qdot[0], qdot[1], qdot[2]);

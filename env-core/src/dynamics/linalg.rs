@@ -185,7 +185,7 @@ mod tests {
             .enumerate()
         {
             let m = crba(&model, p, [t1, t2]);
-            let b = GenVec::from_fn(|i, _| (i as f64 + k as f64).sin());
+            let b = GenVec::from_fn(|i, _| crate::math::sin(i as f64 + k as f64));
             let x = solve_mass_matrix(&m, &b).unwrap();
             let y = cholesky_solve(&m, &b).unwrap();
             assert!(

@@ -30,6 +30,7 @@ pub mod group;
 pub mod linalg;
 pub mod rnea;
 
+use crate::math;
 use nalgebra::{Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
 use crate::kinematics::{Pose, euler_zyx};
@@ -200,7 +201,9 @@ pub struct State(pub SVector<f64, NX>);
 impl State {
     /// Hover-like state at `pos` with yaw `psi`, joints `theta`, everything at rest.
     pub fn at_rest(pos: Vector3<f64>, psi: f64, theta: [f64; 2]) -> Self {
-        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, psi);
+        // `UnitQuaternion::from_euler_angles(0, 0, ψ)`'s value, with the crate's `sin_cos`.
+        let (s, c) = math::sin_cos(0.5 * psi);
+        let q = UnitQuaternion::new_unchecked(Quaternion::new(c, 0.0, 0.0, s));
         Self::new(
             pos,
             q,
@@ -316,8 +319,8 @@ impl State {
         let v = self.vel_world();
         let w = self.omega_body();
         let e = euler_zyx(&self.rot_world_body());
-        let (sp, cp) = e[0].sin_cos();
-        let (st, ct) = e[1].sin_cos();
+        let (sp, cp) = math::sin_cos(e[0]);
+        let (st, ct) = math::sin_cos(e[1]);
         let dpsi = (sp * w.y + cp * w.z) / ct;
         let td = self.theta_dot();
         [
@@ -498,16 +501,16 @@ pub fn arm_transforms(model: &Model, theta: [f64; 2]) -> ArmTransforms {
 pub fn arm_transforms_of<T: Real>(plant: &impl Plant<T>, theta: [T; 2]) -> ArmTransforms<T> {
     let ((r1, p1), (r2, p2)) = (plant.joint_frame(0), plant.joint_frame(1));
     ArmTransforms {
-        x1: joint_transform(r1, p1, theta[0]),
-        x2: joint_transform(r2, p2, theta[1]),
+        x1: joint_transform(r1, p1, theta[0].sin_cos()),
+        x2: joint_transform(r2, p2, theta[1].sin_cos()),
     }
 }
 
-/// Transform to a child frame whose axes are `fixed · R_z(angle)` at origin `pos`:
-/// `E = R_z(angle)ᵀ · fixedᵀ`, written out (the rotation only mixes two rows).
+/// Transform to a child frame whose axes are `fixed · R_z(angle)` at origin `pos`, given
+/// `(s, c) = (sin, cos)(angle)`: `E = R_z(angle)ᵀ · fixedᵀ`, written out (the rotation only
+/// mixes two rows).
 #[inline(always)]
-fn joint_transform<T: Real>(fixed: &Matrix3<T>, pos: &Vector3<T>, angle: T) -> Transform<T> {
-    let (s, c) = angle.sin_cos();
+fn joint_transform<T: Real>(fixed: &Matrix3<T>, pos: &Vector3<T>, (s, c): (T, T)) -> Transform<T> {
     // Rows of fixedᵀ are the columns of `fixed`.
     let g = |k: usize| Vector3::new(fixed[(0, k)], fixed[(1, k)], fixed[(2, k)]);
     let (g0, g1, g2) = (g(0), g(1), g(2));
@@ -529,7 +532,7 @@ mod tests {
         let fixed = rot_z(0.4) * rot_x(-1.3);
         let p = Vector3::new(0.1, -0.2, 0.05);
         for a in [-2.5, -0.3, 0.0, 1.1, 3.0] {
-            let fast = joint_transform(&fixed, &p, a);
+            let fast = joint_transform(&fixed, &p, math::sin_cos(a));
             let slow = Transform::from_pose(fixed * rot_z(a), p);
             assert!((fast.rot - slow.rot).abs().max() < 1e-15, "{a}");
             assert_eq!(fast.pos, slow.pos);
@@ -541,7 +544,7 @@ mod tests {
     #[test]
     fn paper_rates_are_the_inverse_of_the_velocity_jacobian() {
         for k in 0..20 {
-            let f = |i: usize| ((i + 7 * k) as f64 * 0.61).sin();
+            let f = |i: usize| math::sin((i + 7 * k) as f64 * 0.61);
             let quat = UnitQuaternion::from_euler_angles(0.9 * f(0), 0.9 * f(1), 3.0 * f(2));
             let x = State::new(
                 Vector3::new(f(3), f(4), 1.0 + f(5)),
@@ -563,7 +566,7 @@ mod tests {
         let t = joint_transform(
             &(rot_x(0.7) * rot_z(-0.2)),
             &Vector3::new(0.3, 0.1, -0.4),
-            0.9,
+            math::sin_cos(0.9),
         );
         let i = Inertia::from_com(
             0.8,

@@ -223,7 +223,7 @@ mod tests {
             .into_iter()
             .enumerate()
         {
-            let nu = GenVec::from_fn(|i, _| ((i + 3 * k) as f64 * 0.7).sin());
+            let nu = GenVec::from_fn(|i, _| crate::math::sin((i + 3 * k) as f64 * 0.7));
             let arm = arm_transforms(&model, theta);
             for (payload, gravity) in [(0.0, true), (0.15, true), (0.15, false)] {
                 let full = rnea_with(&model, payload, &arm, &r, &nu, &GenVec::zeros(), gravity);

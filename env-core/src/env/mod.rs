@@ -70,6 +70,7 @@ pub use spec::{
 pub use stats::EpisodeStats;
 pub use termination::Termination;
 
+use crate::math;
 use measurement::{PeriodFit, unit_or_zero};
 use randomization::{draw_disturbances, draw_plant};
 use spec::observation_bounds;
@@ -490,7 +491,7 @@ impl Env {
         } else if since >= open + fade {
             0.0
         } else {
-            0.5 * (1.0 + (std::f64::consts::PI * (since - open) / fade).cos())
+            0.5 * (1.0 + math::cos(std::f64::consts::PI * (since - open) / fade))
         }
     }
 
@@ -809,7 +810,7 @@ impl Env {
             .map(|s| [applied[6] * s[0], applied[7] * s[1]]);
         if let (ActionMode::Residual, Some(tau)) = (cfg.action_mode, cfg.actions.residual_washout) {
             // Washout: y = x − lp, then lp ← lp + α (x − lp), α = 1 − e^(−Δt/τ).
-            let alpha = -(-sh.spec.control_dt / tau).exp_m1();
+            let alpha = -math::exp_m1(-sh.spec.control_dt / tau);
             let washout = |r: &mut [f64], lp: &mut [f64]| {
                 for (r, lp) in r.iter_mut().zip(lp.iter_mut()) {
                     let x = *r;
@@ -996,7 +997,7 @@ impl Env {
         self.data.steps += 1;
         // Gusts (Ornstein–Uhlenbeck at the control rate): force (N) and wind speed (m/s).
         let dtc = sh.spec.control_dt;
-        let decay = (-dtc / r.gust_time_constant).exp();
+        let decay = math::exp(-dtc / r.gust_time_constant);
         if r.gust_std > 0.0 {
             let k = r.gust_std * (1.0 - decay * decay).sqrt();
             self.data.gust.x = self.data.gust.x * decay + k * self.data.task_rng.normal();
@@ -1052,7 +1053,7 @@ impl Env {
             let x = self.data.sim.state();
             let l = &cfg.limits;
             let p = x.pos_world();
-            let tilt = x.rot_world_body()[(2, 2)].clamp(-1.0, 1.0).acos();
+            let tilt = math::acos(x.rot_world_body()[(2, 2)].clamp(-1.0, 1.0));
             termination = if diverged || !x.is_finite() {
                 Some(Termination::Diverged)
             } else if p.z < l.min_height {
@@ -1100,7 +1101,7 @@ impl Env {
             let k = w
                 .precision_scale
                 .iter()
-                .map(|[sp, so]| 0.5 * ((-pos_err / sp).exp() + (-ori_err / so).exp()))
+                .map(|[sp, so]| 0.5 * (math::exp(-pos_err / sp) + math::exp(-ori_err / so)))
                 .sum::<f64>();
             terms.precision = w.precision * k / w.precision_scale.len() as f64;
         }
@@ -1242,7 +1243,9 @@ impl Env {
                 }
                 spec::Section::Gate => out[0] = self.residual_gate() as f32,
                 spec::Section::EventClock(tau) => {
-                    out[0] = self.since_event().map_or(0.0, |t| (-t / tau).exp() as f32);
+                    out[0] = self
+                        .since_event()
+                        .map_or(0.0, |t| math::exp(-t / tau) as f32);
                 }
                 spec::Section::Privileged => self.privileged().write(out),
             }

@@ -7,6 +7,7 @@
 //! their own and always draw the same number of values, so that sweeping one of them never
 //! shifts the episodes. A range `[a, a]` draws nothing.
 
+use crate::math;
 use std::sync::Arc;
 
 use nalgebra::Vector3;
@@ -54,7 +55,7 @@ pub(super) fn draw_plant(
     let wind = draw(rng, r.wind_force);
     let wind_force = if wind > 0.0 {
         let a = rng.uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
-        Vector3::new(wind * a.cos(), wind * a.sin(), 0.0)
+        Vector3::new(wind * math::cos(a), wind * math::sin(a), 0.0)
     } else {
         Vector3::zeros()
     };
@@ -96,7 +97,7 @@ pub(super) fn draw_disturbances(r: &Randomization, physics_hz: f64, rng: &mut Rn
     let delay_steps = (lerp(r.input_delay_s, rng.uniform()) * physics_hz).round() as usize;
     Disturbances {
         extra_payload,
-        wind_mean: Vector3::new(speed * heading.cos(), speed * heading.sin(), 0.0),
+        wind_mean: Vector3::new(speed * math::cos(heading), speed * math::sin(heading), 0.0),
         delay_steps,
     }
 }

@@ -4,6 +4,7 @@
 // Index loops mirror the per-component formulas of the action and observation layouts.
 #![allow(clippy::needless_range_loop)]
 
+use crate::math;
 use serde::{Deserialize, Serialize};
 
 use super::Env;
@@ -131,7 +132,7 @@ impl Env {
         let sign = if self.payload_held() { 1.0 } else { -1.0 };
         let gains = &ctrl.gains;
         let scaled = |k: usize, mn: f64, g: f64, scale: f64| {
-            (sign * (full[k] - empty[k]) / mn * (-g * t).exp() / scale).clamp(-1.0, 1.0) as f32
+            (sign * (full[k] - empty[k]) / mn * math::exp(-g * t) / scale).clamp(-1.0, 1.0) as f32
         };
         for (c, k) in [0, 1, 2, 5, 6, 7].into_iter().enumerate() {
             out[c] = scaled(

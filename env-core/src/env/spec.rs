@@ -2,6 +2,7 @@
 //! writer ([`OBS_LAYOUT`]), and [`EnvSpec`]. The names, the bounds and the observation itself
 //! are all read from the table.
 
+use crate::math;
 use std::f64::consts::PI;
 
 use nalgebra::Vector3;
@@ -121,10 +122,10 @@ pub const OBS_LAYOUT: [ObsEntry; OBS_BASE] = [
         |m| m.q[4],
     ),
     e("sin_psi", "sine of the measured yaw", UNIT, |m| {
-        m.q[5].sin()
+        math::sin(m.q[5])
     }),
     e("cos_psi", "cosine of the measured yaw", UNIT, |m| {
-        m.q[5].cos()
+        math::cos(m.q[5])
     }),
     e(
         "theta1",
@@ -361,7 +362,7 @@ pub(super) fn write_fine_errors(scale: [f64; 2], obs: &[f32], out: &mut [f32]) {
         .zip(&FINE_ERROR_ENTRIES)
     {
         let s = if *length { scale[0] } else { scale[1] };
-        *dst = (f64::from(obs[j]) / s).tanh() as f32;
+        *dst = math::tanh(f64::from(obs[j]) / s) as f32;
     }
 }
 
@@ -385,8 +386,8 @@ pub(super) fn write_heading(m: &Measured, fine: Option<[f64; 2]>, out: &mut [f32
         *dst = v as f32;
     }
     if let Some([sp, _]) = fine {
-        out[4] = (h[0] / sp).tanh() as f32;
-        out[5] = (h[1] / sp).tanh() as f32;
+        out[4] = math::tanh(h[0] / sp) as f32;
+        out[5] = math::tanh(h[1] / sp) as f32;
     }
 }
 
@@ -679,7 +680,7 @@ impl Privileged {
     /// 0.2 kg on the payload, ±20 % on the plant's ratios, 20 ms on the lag, 50 ms on the
     /// delays, 1 N on the force, 5 m/s on the air.
     pub(super) fn write(&self, out: &mut [f32]) {
-        let sq = |x: f64, s: f64| (x / s).tanh() as f32;
+        let sq = |x: f64, s: f64| math::tanh(x / s) as f32;
         for k in 0..8 {
             let d = if k == 5 {
                 wrap_angle(self.q[k] - self.q_obs[k])
@@ -724,7 +725,7 @@ pub(super) fn write_dob_disturbance(
     for (k, dst) in out[..6].iter_mut().enumerate() {
         let s = if k < 3 { scale[0] } else { scale[1] };
         let a = (tau[k] - g[ZETA_INDEX[k]]) / (dob.gains.mn_zeta[k] * s);
-        *dst = a.tanh() as f32;
+        *dst = math::tanh(a) as f32;
     }
 }
 
@@ -761,7 +762,7 @@ impl Heading {
     /// The heading of yaw `psi` (rad).
     #[inline]
     pub(super) fn of(psi: f64) -> Self {
-        let (sin, cos) = psi.sin_cos();
+        let (sin, cos) = math::sin_cos(psi);
         Self { sin, cos }
     }
 
@@ -783,6 +784,7 @@ impl Heading {
 #[cfg(test)]
 mod tests {
     use super::Heading;
+    use crate::math;
 
     #[test]
     fn the_heading_turns_are_inverse_and_point_along_the_heading() {
@@ -790,16 +792,16 @@ mod tests {
             let psi = 0.27 * f64::from(k);
             let h = Heading::of(psi);
             // The body's forward axis (cos ψ, sin ψ) is the heading frame's x.
-            let [fx, fy] = h.to_heading([psi.cos(), psi.sin()]);
+            let [fx, fy] = h.to_heading([math::cos(psi), math::sin(psi)]);
             assert!(
                 (fx - 1.0).abs() < 1e-15 && fy.abs() < 1e-15,
                 "ψ {psi}: {fx} {fy}"
             );
             let [wx, wy] = h.to_world([0.0, 1.0]);
-            assert!((wx + psi.sin()).abs() < 1e-15 && (wy - psi.cos()).abs() < 1e-15);
+            assert!((wx + math::sin(psi)).abs() < 1e-15 && (wy - math::cos(psi)).abs() < 1e-15);
             for v in [[0.3, -1.7], [-2.0, 0.5], [1e-3, 4e2]] {
                 let [x, y] = h.to_world(h.to_heading(v));
-                let n = v[0].hypot(v[1]);
+                let n = math::hypot(v[0], v[1]);
                 assert!(
                     (x - v[0]).abs() <= 4e-16 * n && (y - v[1]).abs() <= 4e-16 * n,
                     "ψ {psi}: {v:?} -> {x} {y}"

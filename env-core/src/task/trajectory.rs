@@ -13,6 +13,7 @@
 //! Each episode draws the centre (around `center`, within `center_range`), the plane's
 //! heading, ψ0, the direction of travel and, with `shape = "random"`, the shape.
 
+use crate::math;
 use std::sync::Arc;
 
 use nalgebra::Vector3;
@@ -147,14 +148,17 @@ impl Trajectory {
     /// The end-effector goal and ζ at phase `phi`.
     fn at_phase(&self, phi: f64) -> (Pose, [f64; 6]) {
         let (a, b) = if self.figure_eight {
-            (self.size * phi.sin(), self.size * phi.sin() * phi.cos())
+            (
+                self.size * math::sin(phi),
+                self.size * math::sin(phi) * math::cos(phi),
+            )
         } else {
-            (self.size * phi.cos(), self.size * phi.sin())
+            (self.size * math::cos(phi), self.size * math::sin(phi))
         };
         let p = self.center + a * self.u + b * self.v;
-        let psi = self.angles[0] + self.swings[0] * phi.sin();
-        let t1 = self.angles[1] + self.swings[1] * phi.sin();
-        let t2 = self.angles[2] + self.swings[2] * (2.0 * phi).sin();
+        let psi = self.angles[0] + self.swings[0] * math::sin(phi);
+        let t1 = self.angles[1] + self.swings[1] * math::sin(phi);
+        let t2 = self.angles[2] + self.swings[2] * math::sin(2.0 * phi);
         let body_rot = rot_zyx(0.0, 0.0, psi);
         let ee = arm_frames(&self.model, t1, t2).ee;
         let body = p - body_rot * ee.pos;
@@ -259,8 +263,8 @@ impl Task for Trajectory {
             PathShape::Random => rng.uniform() < 0.5,
         };
         // The plane: u horizontal at `heading`, v tilted up from the horizontal normal to u.
-        let (sh, ch) = heading.sin_cos();
-        let (st, ct) = c.tilt.sin_cos();
+        let (sh, ch) = math::sin_cos(heading);
+        let (st, ct) = math::sin_cos(c.tilt);
         let u = Vector3::new(ch, sh, 0.0);
         let v = Vector3::new(-sh * ct, ch * ct, st);
         let task = Self {
@@ -440,6 +444,6 @@ mod tests {
         let dz = (0..100)
             .map(|k| (task.at_phase(0.0628 * f64::from(k)).0.pos.z - task.center.z).abs())
             .fold(0.0, f64::max);
-        assert!(dz > 0.4 * c.size * c.tilt.sin() && dz <= c.size * c.tilt.sin() + 1e-12);
+        assert!(dz > 0.4 * c.size * math::sin(c.tilt) && dz <= c.size * math::sin(c.tilt) + 1e-12);
     }
 }
