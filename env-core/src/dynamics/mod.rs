@@ -501,16 +501,16 @@ pub fn arm_transforms(model: &Model, theta: [f64; 2]) -> ArmTransforms {
 pub fn arm_transforms_of<T: Real>(plant: &impl Plant<T>, theta: [T; 2]) -> ArmTransforms<T> {
     let ((r1, p1), (r2, p2)) = (plant.joint_frame(0), plant.joint_frame(1));
     ArmTransforms {
-        x1: joint_transform(r1, p1, theta[0].sin_cos()),
-        x2: joint_transform(r2, p2, theta[1].sin_cos()),
+        x1: joint_transform(r1, p1, theta[0]),
+        x2: joint_transform(r2, p2, theta[1]),
     }
 }
 
-/// Transform to a child frame whose axes are `fixed · R_z(angle)` at origin `pos`, given
-/// `(s, c) = (sin, cos)(angle)`: `E = R_z(angle)ᵀ · fixedᵀ`, written out (the rotation only
-/// mixes two rows).
+/// Transform to a child frame whose axes are `fixed · R_z(angle)` at origin `pos`:
+/// `E = R_z(angle)ᵀ · fixedᵀ`, written out (the rotation only mixes two rows).
 #[inline(always)]
-fn joint_transform<T: Real>(fixed: &Matrix3<T>, pos: &Vector3<T>, (s, c): (T, T)) -> Transform<T> {
+fn joint_transform<T: Real>(fixed: &Matrix3<T>, pos: &Vector3<T>, angle: T) -> Transform<T> {
+    let (s, c) = angle.sin_cos();
     // Rows of fixedᵀ are the columns of `fixed`.
     let g = |k: usize| Vector3::new(fixed[(0, k)], fixed[(1, k)], fixed[(2, k)]);
     let (g0, g1, g2) = (g(0), g(1), g(2));
@@ -532,7 +532,7 @@ mod tests {
         let fixed = rot_z(0.4) * rot_x(-1.3);
         let p = Vector3::new(0.1, -0.2, 0.05);
         for a in [-2.5, -0.3, 0.0, 1.1, 3.0] {
-            let fast = joint_transform(&fixed, &p, math::sin_cos(a));
+            let fast = joint_transform(&fixed, &p, a);
             let slow = Transform::from_pose(fixed * rot_z(a), p);
             assert!((fast.rot - slow.rot).abs().max() < 1e-15, "{a}");
             assert_eq!(fast.pos, slow.pos);
@@ -566,7 +566,7 @@ mod tests {
         let t = joint_transform(
             &(rot_x(0.7) * rot_z(-0.2)),
             &Vector3::new(0.3, 0.1, -0.4),
-            math::sin_cos(0.9),
+            0.9,
         );
         let i = Inertia::from_com(
             0.8,
