@@ -148,16 +148,17 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
-/// `(sin, cos)` of each lane, every lane bit for bit [`sin_cos`]: one branch-free pass the
-/// compiler vectorises, and `libm::sincos` for the lanes out of its range (none in a
+/// `(sin, cos)` of each lane, every lane bit for bit [`sin_cos`]: the branch-free reduction
+/// and kernels over the lanes, and `libm::sincos` for the lanes out of its range (none in a
 /// simulation that has not diverged).
+///
+/// Four lanes on a CPU with AVX2 (a batch's groups) take `avx2::sin_cos_reduced4`, the same
+/// operations in AVX2 instructions: the compiler vectorised the loop over the lanes only in
+/// part (two lanes in SSE registers, two scalar), and the sines and cosines were 14 % of a
+/// batch step's instructions.
 #[inline(always)]
 pub fn sin_cos_lanes<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
-    let mut s = [0.0; N];
-    let mut c = [0.0; N];
-    for i in 0..N {
-        (s[i], c[i]) = sin_cos_reduced(x[i]);
-    }
+    let (mut s, mut c) = sin_cos_reduced_lanes(x);
     if !x.iter().all(|v| reducible(*v)) {
         for i in 0..N {
             if !reducible(x[i]) {
@@ -166,6 +167,160 @@ pub fn sin_cos_lanes<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
         }
     }
     (s, c)
+}
+
+/// [`sin_cos_reduced`] of each lane (for |x| < [`REDUCE_MAX`]).
+#[allow(unsafe_code)]
+#[inline(always)]
+fn sin_cos_reduced_lanes<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if N == 4 && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            let (s, c) = unsafe { avx2::sin_cos_reduced4(std::array::from_fn(|i| x[i])) };
+            return (std::array::from_fn(|i| s[i]), std::array::from_fn(|i| c[i]));
+        }
+    }
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    for i in 0..N {
+        (s[i], c[i]) = sin_cos_reduced(x[i]);
+    }
+    (s, c)
+}
+
+/// [`sin_cos_reduced`] of four lanes in AVX2 instructions.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::{
+        __m256d, __m256i, _mm_cvtsd_f64, _mm_unpackhi_pd, _mm256_add_epi64, _mm256_add_pd,
+        _mm256_and_pd, _mm256_and_si256, _mm256_andnot_si256, _mm256_blendv_pd,
+        _mm256_castpd_si256, _mm256_castpd256_pd128, _mm256_castsi256_pd, _mm256_cmpgt_epi64,
+        _mm256_extractf128_pd, _mm256_mul_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setr_pd,
+        _mm256_setzero_si256, _mm256_slli_epi64, _mm256_srli_epi64, _mm256_sub_epi64,
+        _mm256_sub_pd, _mm256_xor_pd,
+    };
+
+    use super::{C, INV_PIO2, PIO2_1, PIO2_1T, PIO2_2, PIO2_2T, PIO2_3, PIO2_3T, S, TO_INT};
+
+    /// The biased exponents (bits 52–62) of four values.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn exponent(v: __m256d) -> __m256i {
+        _mm256_and_si256(
+            _mm256_srli_epi64::<52>(_mm256_castpd_si256(v)),
+            _mm256_set1_epi64x(0x7ff),
+        )
+    }
+
+    /// `a > k` per lane (signed 64-bit), as an all-ones mask.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn above(a: __m256i, k: i64) -> __m256i {
+        _mm256_cmpgt_epi64(a, _mm256_set1_epi64x(k))
+    }
+
+    /// `a` where the lane's mask is all ones, else `b` (exactly one of the two, bit for bit).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn pick(m: __m256i, a: __m256d, b: __m256d) -> __m256d {
+        _mm256_blendv_pd(b, a, _mm256_castsi256_pd(m))
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn to_array(v: __m256d) -> [f64; 4] {
+        let (lo, hi) = (_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v));
+        [
+            _mm_cvtsd_f64(lo),
+            _mm_cvtsd_f64(_mm_unpackhi_pd(lo, lo)),
+            _mm_cvtsd_f64(hi),
+            _mm_cvtsd_f64(_mm_unpackhi_pd(hi, hi)),
+        ]
+    }
+
+    /// [`super::sin_cos_reduced`] of each lane: its operations one for one (multiplications and
+    /// additions apart, never fused), its `if`s as blends on masks.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn sin_cos_reduced4(x: [f64; 4]) -> ([f64; 4], [f64; 4]) {
+        let k = _mm256_set1_pd;
+        let (add, sub, mul) = (_mm256_add_pd, _mm256_sub_pd, _mm256_mul_pd);
+        let xv = _mm256_setr_pd(x[0], x[1], x[2], x[3]);
+        let hi = _mm256_and_si256(
+            _mm256_srli_epi64::<32>(_mm256_castpd_si256(xv)),
+            _mm256_set1_epi64x(0x7fff_ffff),
+        );
+        // hi ≤ 0x3fe921fb is not (hi > 0x3fe921fb); hi < 0x3e46a09e is hi ≤ 0x3e46a09d.
+        let reduced = above(hi, 0x3fe9_21fb);
+        let tiny = _mm256_andnot_si256(above(hi, 0x3e46_a09d), _mm256_set1_epi64x(-1));
+        let tmp = add(mul(xv, k(INV_PIO2)), k(TO_INT));
+        // f_n is +0.0 where unreduced, n otherwise; the quadrant 0 where unreduced.
+        let f_n = _mm256_and_pd(_mm256_castsi256_pd(reduced), sub(tmp, k(TO_INT)));
+        let quadrant = _mm256_and_si256(
+            _mm256_and_si256(_mm256_castpd_si256(tmp), _mm256_set1_epi64x(3)),
+            reduced,
+        );
+        let ex = exponent(xv);
+        let r1 = sub(xv, mul(f_n, k(PIO2_1)));
+        let w1 = mul(f_n, k(PIO2_1T));
+        let y1 = sub(r1, w1);
+        let wa = mul(f_n, k(PIO2_2));
+        let r2 = sub(r1, wa);
+        let w2 = sub(mul(f_n, k(PIO2_2T)), sub(sub(r1, r2), wa));
+        let y2 = sub(r2, w2);
+        let wb = mul(f_n, k(PIO2_3));
+        let r3 = sub(r2, wb);
+        let w3 = sub(mul(f_n, k(PIO2_3T)), sub(sub(r2, r3), wb));
+        let y3 = sub(r3, w3);
+        let second = above(_mm256_sub_epi64(ex, exponent(y1)), 16);
+        let third = _mm256_and_si256(second, above(_mm256_sub_epi64(ex, exponent(y2)), 49));
+        let pick3 = |a, b, c| pick(third, c, pick(second, b, a));
+        let (r, w, y0) = (pick3(r1, r2, r3), pick3(w1, w2, w3), pick3(y1, y2, y3));
+        let tail = sub(sub(r, y0), w);
+
+        let z = mul(y0, y0);
+        let zz = mul(z, z);
+        let rs = add(
+            add(k(S[1]), mul(z, add(k(S[2]), mul(z, k(S[3]))))),
+            mul(mul(z, zz), add(k(S[4]), mul(z, k(S[5])))),
+        );
+        let v = mul(z, y0);
+        let sin_tail = sub(
+            y0,
+            sub(
+                sub(mul(z, sub(mul(k(0.5), tail), mul(v, rs))), tail),
+                mul(v, k(S[0])),
+            ),
+        );
+        let sin_plain = add(y0, mul(v, add(k(S[0]), mul(z, rs))));
+        let s = pick(tiny, xv, pick(reduced, sin_tail, sin_plain));
+        let rc = add(
+            mul(z, add(k(C[0]), mul(z, add(k(C[1]), mul(z, k(C[2])))))),
+            mul(
+                mul(zz, zz),
+                add(k(C[3]), mul(z, add(k(C[4]), mul(z, k(C[5]))))),
+            ),
+        );
+        let hz = mul(k(0.5), z);
+        let one_hz = sub(k(1.0), hz);
+        let c_full = add(
+            one_hz,
+            add(sub(sub(k(1.0), one_hz), hz), sub(mul(z, rc), mul(y0, tail))),
+        );
+        let c = pick(tiny, k(1.0), c_full);
+        // Quadrant n mod 4: (sin, cos) = (s, c), (c, −s), (−s, −c), (−c, s).
+        let one = _mm256_set1_epi64x(1);
+        let swap = _mm256_sub_epi64(_mm256_setzero_si256(), _mm256_and_si256(quadrant, one));
+        let flip = _mm256_castsi256_pd(_mm256_slli_epi64::<62>(_mm256_and_si256(
+            quadrant,
+            _mm256_add_epi64(one, one),
+        )));
+        let neg_s = _mm256_xor_pd(s, k(-0.0));
+        let sin = _mm256_xor_pd(pick(swap, c, s), flip);
+        let cos = _mm256_xor_pd(pick(swap, neg_s, c), flip);
+        (to_array(sin), to_array(cos))
+    }
 }
 
 /// `sin x` ([`sin_cos`]'s).
@@ -345,12 +500,18 @@ mod tests {
             5e-324,
             1.7e6,
         ]);
+        // Four lanes take the AVX2 form on a CPU with it, three the loop over the lanes.
+        check_lanes::<4>(&xs);
+        check_lanes::<3>(&xs);
+    }
+
+    fn check_lanes<const N: usize>(xs: &[f64]) {
         let bits = |v: (f64, f64)| (v.0.to_bits(), v.1.to_bits());
-        for chunk in xs.chunks(4) {
-            let mut x = [0.25; 4];
+        for chunk in xs.chunks(N) {
+            let mut x = [0.25; N];
             x[..chunk.len()].copy_from_slice(chunk);
             let (s, c) = sin_cos_lanes(x);
-            for i in 0..4 {
+            for i in 0..N {
                 let want = sin_cos(x[i]);
                 if want.0.is_nan() {
                     assert!(s[i].is_nan() && c[i].is_nan());
