@@ -289,7 +289,7 @@ impl<T: Real> Transform<T> {
     /// `I_P = Eᵀ I E + m(|r|²·1 − r rᵀ) + 2(r·h')·1 − r h'ᵀ − h' rᵀ`.
     #[inline(always)]
     pub fn inv_apply_inertia(&self, i: &Inertia<T>) -> Inertia<T> {
-        self.inv_apply_inertia_parts(i.mass, &i.h, &(i.rot * self.rot))
+        self.inv_apply_inertia_parts(i.mass, &i.h, &mat3_mul(&i.rot, &self.rot))
     }
 
     /// [`Self::inv_apply_inertia`] for an [`AxialInertia`] (`I E` is a row scaling).
@@ -329,6 +329,28 @@ impl<T: Real> Transform<T> {
             rot: Matrix3::new(s00, s01, s02, s01, s11, s12, s02, s12, s22),
         }
     }
+}
+
+/// `a · b` for 3×3 matrices, bit for bit nalgebra's `a * b` (each entry
+/// `(a_i0 b_0j + a_i1 b_1j) + a_i2 b_2j`, as its generic `gemm` accumulates the columns), written
+/// out so that it is inlined: nalgebra's product over lanes stayed a call of 190 instructions
+/// in each evaluation. Row by row, as here, the group RK4 took 13 % fewer instructions and
+/// ran 1.3× faster; column by column (`Matrix3::from_fn`) it compiled to 29 % more (spills).
+#[inline(always)]
+pub fn mat3_mul<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
+    let e =
+        |i: usize, j: usize| a[(i, 0)] * b[(0, j)] + a[(i, 1)] * b[(1, j)] + a[(i, 2)] * b[(2, j)];
+    Matrix3::new(
+        e(0, 0),
+        e(0, 1),
+        e(0, 2),
+        e(1, 0),
+        e(1, 1),
+        e(1, 2),
+        e(2, 0),
+        e(2, 1),
+        e(2, 2),
+    )
 }
 
 /// Skew-symmetric matrix `[a]×` with `[a]× b = a × b`.
@@ -388,6 +410,25 @@ mod tests {
         let direct = Inertia::point(0.7, c_parent);
         assert_relative_eq!(moved.rot, direct.rot, epsilon = 1e-14);
         assert_relative_eq!(moved.h, direct.h, epsilon = 1e-14);
+    }
+
+    /// [`mat3_mul`] is nalgebra's product bit for bit (signed zeros and overflow included).
+    #[test]
+    fn the_written_out_product_is_nalgebras() {
+        let mut rng = crate::rng::Rng::new(11, 0);
+        for k in 0..2000 {
+            let mut draw = || match rng.uniform_in(0.0, 1.0) {
+                u if u < 0.1 => -0.0,
+                u if u < 0.15 => 1e300,
+                _ => rng.uniform_in(-3.0, 3.0),
+            };
+            let a = Matrix3::from_fn(|_, _| draw());
+            let b = Matrix3::from_fn(|_, _| draw());
+            let (ours, theirs) = (mat3_mul(&a, &b), a * b);
+            for (x, y) in ours.iter().zip(theirs.iter()) {
+                assert_eq!(x.to_bits(), y.to_bits(), "{k}: {a} {b}");
+            }
+        }
     }
 
     #[test]
