@@ -171,16 +171,40 @@ pub fn rk4_step_of<T: Real>(
     dt: f64,
     gravity: bool,
 ) -> (StateVec<T>, T::Mask) {
+    rk4_with(x, inputs, dt, |x, u| derivative(plant, x, u, ext, gravity))
+}
+
+/// [`state_derivative_of`]'s `(ẋ, lanes where it is valid)`.
+#[inline(always)]
+fn derivative<T: Real, P: Plant<T>>(
+    plant: &P,
+    x: &StateVec<T>,
+    u: &Actuation<T>,
+    ext: &ExtWrench<T>,
+    gravity: bool,
+) -> (StateVec<T>, T::Mask) {
+    let (xd, _, ok) = state_derivative_of(plant, x, u, ext, gravity);
+    (xd, ok)
+}
+
+/// The RK4 stages around a state derivative `f(x, u)` (`(ẋ, lanes where it is valid)`).
+#[inline(always)]
+fn rk4_with<T: Real>(
+    x: &StateVec<T>,
+    inputs: &[Actuation<T>; 3],
+    dt: f64,
+    f: impl Fn(&StateVec<T>, &Actuation<T>) -> (StateVec<T>, T::Mask),
+) -> (StateVec<T>, T::Mask) {
     let h2 = 0.5 * dt;
     let (h2t, dtt, two) = (T::splat(h2), T::splat(dt), T::splat(2.0));
     let [u0, um, u1] = inputs;
-    let (k1, _, ok1) = state_derivative_of(plant, x, u0, ext, gravity);
+    let (k1, ok1) = f(x, u0);
     let x2 = x + k1 * h2t;
-    let (k2, _, ok2) = state_derivative_of(plant, &x2, um, ext, gravity);
+    let (k2, ok2) = f(&x2, um);
     let x3 = x + k2 * h2t;
-    let (k3, _, ok3) = state_derivative_of(plant, &x3, um, ext, gravity);
+    let (k3, ok3) = f(&x3, um);
     let x4 = x + k3 * dtt;
-    let (k4, _, ok4) = state_derivative_of(plant, &x4, u1, ext, gravity);
+    let (k4, ok4) = f(&x4, u1);
     let mut next = x + (k1 + k2 * two + k3 * two + k4) * T::splat(dt / 6.0);
     // |q| as nalgebra's `norm` sums a 4-vector: (q0² + q2²) + (q1² + q3²).
     let sq = |v: T| v * v;
@@ -201,9 +225,14 @@ pub fn rk4_step_of<T: Real>(
 /// for a group ([`super::group`]).
 ///
 /// The same source either way and the same IEEE operations (Rust never contracts `a·b + c`
-/// into an FMA, and the sines and cosines are the same libm calls), so the choice changes
+/// into an FMA, and the sines and cosines are the same functions), so the choice changes
 /// speed only, never a bit: AVX2's three-operand VEX forms and wider registers spare the
 /// register copies and spills the SSE2 build is full of.
+///
+/// Either way the four stages call one out-of-line state derivative ([`derivative_avx2`],
+/// [`derivative_base`]) instead of four inlined copies: a group's step inlined was 127 KB of
+/// straight-line code (one env's, 52 KB), which no instruction cache holds, so every step
+/// fetched its code again.
 ///
 /// The crate's only `unsafe`: calling a `#[target_feature]` function, which is sound once the
 /// feature is detected on the running CPU.
@@ -224,10 +253,12 @@ pub fn rk4_dispatch<T: Real, P: Plant<T>>(
             return unsafe { rk4_avx2(plant, x, inputs, ext, dt, gravity) };
         }
     }
-    rk4_step_of(plant, x, inputs, ext, dt, gravity)
+    rk4_with(x, inputs, dt, |x, u| {
+        derivative_base(plant, x, u, ext, gravity)
+    })
 }
 
-/// [`rk4_step_of`] compiled for AVX2 (the same source; lanes become `ymm` registers).
+/// The RK4 stages compiled for AVX2, around [`derivative_avx2`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn rk4_avx2<T: Real, P: Plant<T>>(
@@ -238,7 +269,35 @@ fn rk4_avx2<T: Real, P: Plant<T>>(
     dt: f64,
     gravity: bool,
 ) -> (StateVec<T>, T::Mask) {
-    rk4_step_of(plant, x, inputs, ext, dt, gravity)
+    rk4_with(x, inputs, dt, |x, u| {
+        derivative_avx2(plant, x, u, ext, gravity)
+    })
+}
+
+/// [`state_derivative_of`] compiled for AVX2, out of line (see [`rk4_dispatch`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+fn derivative_avx2<T: Real, P: Plant<T>>(
+    plant: &P,
+    x: &StateVec<T>,
+    u: &Actuation<T>,
+    ext: &ExtWrench<T>,
+    gravity: bool,
+) -> (StateVec<T>, T::Mask) {
+    derivative(plant, x, u, ext, gravity)
+}
+
+/// [`state_derivative_of`] for the build's baseline, out of line (see [`rk4_dispatch`]).
+#[inline(never)]
+fn derivative_base<T: Real, P: Plant<T>>(
+    plant: &P,
+    x: &StateVec<T>,
+    u: &Actuation<T>,
+    ext: &ExtWrench<T>,
+    gravity: bool,
+) -> (StateVec<T>, T::Mask) {
+    derivative(plant, x, u, ext, gravity)
 }
 
 /// An RK4 rollout at step `dt` from `x0` under `inputs` (rows of `[F1, F2, F3, F4, τ1, τ2]`,
