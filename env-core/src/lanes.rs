@@ -258,7 +258,8 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        let (s, c) = math::sin_cos_lanes(self.0);
+        // The group RK4 is compiled for AVX2 where the CPU has it.
+        let (s, c) = math::sin_cos_lanes_avx2(self.0);
         (Lanes(s), Lanes(c))
     }
     #[inline(always)]

@@ -11,8 +11,9 @@
 //! call them too, the lint cannot name, so the crate's code outside tests does not use them:
 //!
 //! - [`sin_cos`] (and [`sin`], [`cos`]): fdlibm's (musl's) argument reduction and kernels,
-//!   written branch-free so that [`sin_cos_lanes`] evaluates a group's lanes in one vector
-//!   pass, each lane bit for bit [`sin_cos`] of it;
+//!   written branch-free so that [`sin_cos_lanes`] evaluates several angles in one pass and
+//!   [`sin_cos_lanes_avx2`] a group's four lanes in AVX2 instructions, each lane bit for bit
+//!   [`sin_cos`] of it;
 //! - the rest ([`exp`], [`exp_m1`], [`ln`], [`atan2`], [`asin`], [`acos`], [`hypot`],
 //!   [`tanh`]): the `libm` crate, Rust's port of musl's, in plain IEEE operations (no fused
 //!   multiply-add where the CPU has one, no table of the C library's).
@@ -151,40 +152,54 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// `(sin, cos)` of each lane, every lane bit for bit [`sin_cos`]: the branch-free reduction
 /// and kernels over the lanes, and `libm::sincos` for the lanes out of its range (none in a
 /// simulation that has not diverged).
-///
-/// Four lanes on a CPU with AVX2 (a batch's groups) take `avx2::sin_cos_reduced4`, the same
-/// operations in AVX2 instructions: the compiler vectorised the loop over the lanes only in
-/// part (two lanes in SSE registers, two scalar), and the sines and cosines were 14 % of a
-/// batch step's instructions.
 #[inline(always)]
 pub fn sin_cos_lanes<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
-    let (mut s, mut c) = sin_cos_reduced_lanes(x);
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    for i in 0..N {
+        (s[i], c[i]) = sin_cos_reduced(x[i]);
+    }
+    out_of_range(x, s, c)
+}
+
+/// [`sin_cos_lanes`] for code compiled for AVX2 (the group RK4, through
+/// [`crate::lanes::Lanes`]): four lanes on a CPU with AVX2 take `avx2::sin_cos_reduced4`, the
+/// same operations in AVX2 instructions. The compiler vectorised [`sin_cos_lanes`]' loop
+/// only in part (two lanes in SSE registers, two scalar), and the group's sines and cosines
+/// were 14 % of a batch step's instructions. From code compiled for the baseline the AVX2
+/// function stays a call, slower than the loop (the DOB's three angles: 28 → 45 ns), hence
+/// the two entry points.
+#[allow(unsafe_code)]
+#[inline(always)]
+pub fn sin_cos_lanes_avx2<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if N == 4 && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            let (s, c) = unsafe { avx2::sin_cos_reduced4(std::array::from_fn(|i| x[i])) };
+            return out_of_range(
+                x,
+                std::array::from_fn(|i| s[i]),
+                std::array::from_fn(|i| c[i]),
+            );
+        }
+    }
+    sin_cos_lanes(x)
+}
+
+/// `(s, c)` with the lanes of `x` outside the reduction's range replaced by `libm::sincos`.
+#[inline(always)]
+fn out_of_range<const N: usize>(
+    x: [f64; N],
+    mut s: [f64; N],
+    mut c: [f64; N],
+) -> ([f64; N], [f64; N]) {
     if !x.iter().all(|v| reducible(*v)) {
         for i in 0..N {
             if !reducible(x[i]) {
                 (s[i], c[i]) = libm::sincos(x[i]);
             }
         }
-    }
-    (s, c)
-}
-
-/// [`sin_cos_reduced`] of each lane (for |x| < [`REDUCE_MAX`]).
-#[allow(unsafe_code)]
-#[inline(always)]
-fn sin_cos_reduced_lanes<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if N == 4 && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            let (s, c) = unsafe { avx2::sin_cos_reduced4(std::array::from_fn(|i| x[i])) };
-            return (std::array::from_fn(|i| s[i]), std::array::from_fn(|i| c[i]));
-        }
-    }
-    let mut s = [0.0; N];
-    let mut c = [0.0; N];
-    for i in 0..N {
-        (s[i], c[i]) = sin_cos_reduced(x[i]);
     }
     (s, c)
 }
@@ -501,16 +516,20 @@ mod tests {
             1.7e6,
         ]);
         // Four lanes take the AVX2 form on a CPU with it, three the loop over the lanes.
-        check_lanes::<4>(&xs);
-        check_lanes::<3>(&xs);
+        check_lanes::<4>(&xs, sin_cos_lanes_avx2);
+        check_lanes::<3>(&xs, sin_cos_lanes_avx2);
+        check_lanes::<4>(&xs, sin_cos_lanes);
     }
 
-    fn check_lanes<const N: usize>(xs: &[f64]) {
+    /// `(sin, cos)` of lanes.
+    type LanesFn<const N: usize> = fn([f64; N]) -> ([f64; N], [f64; N]);
+
+    fn check_lanes<const N: usize>(xs: &[f64], f: LanesFn<N>) {
         let bits = |v: (f64, f64)| (v.0.to_bits(), v.1.to_bits());
         for chunk in xs.chunks(N) {
             let mut x = [0.25; N];
             x[..chunk.len()].copy_from_slice(chunk);
-            let (s, c) = sin_cos_lanes(x);
+            let (s, c) = f(x);
             for i in 0..N {
                 let want = sin_cos(x[i]);
                 if want.0.is_nan() {
