@@ -8,7 +8,8 @@
 //! compiler turns the lane loops into vector instructions: SSE2 pairs on baseline x86-64, AVX2
 //! inside the `#[target_feature]` entry point of [`crate::dynamics::group`], chosen at run
 //! time. The transcendental functions are the crate's own ([`crate::math`]): `sin_cos` one
-//! branch-free pass over the lanes, `exp` lane by lane, each lane bit for bit the scalar
+//! branch-free pass over the lanes (four lanes in AVX2 intrinsics where the CPU has them,
+//! [`crate::math::sin_cos_lanes_avx2`]), `exp` lane by lane, each lane bit for bit the scalar
 //! function of it.
 //!
 //! Branches become masks: [`Real::select`] picks per lane, [`Mask`] combines lane predicates.

@@ -230,3 +230,79 @@ fn a_batch_rollout_is_each_trajectory_alone() {
     assert!(err.to_string().contains("trajectory 5"), "{err}");
     assert_eq!(out2[..5 * (t + 1) * 17], out[..5 * (t + 1) * 17]);
 }
+
+/// The RK4 step compiled for the build's baseline (`rk4_step_of` inlined here) equals the one
+/// the dispatch runs (AVX2 on a CPU with it, the stages around an out-of-line derivative), bit
+/// for bit, for one env and for a group: the dispatch changes speed only.
+#[test]
+fn the_baseline_build_is_the_dispatched_one_bit_for_bit() {
+    use quadmanip_core::dynamics::group::{actuation, ext_wrench, lane_state, to_lanes};
+    use quadmanip_core::dynamics::{Actuation, ExtWrench, rk4_step_of};
+    let ms = models();
+    let plants: [ModelAt<'_>; 4] = std::array::from_fn(|l| ModelAt {
+        model: &ms[l % ms.len()],
+        payload_kg: 0.05 * l as f64,
+    });
+    let group = PlantLanes::new(&plants);
+    let mut rng = Noise(29);
+    let mut x: [State; 4] = std::array::from_fn(|l| {
+        State::at_rest(
+            Vector3::new(0.0, 0.0, 1.0),
+            rng.next(),
+            [1.2, 0.1 * l as f64],
+        )
+    });
+    for k in 0..3_000 {
+        let u: [Inputs; 4] = std::array::from_fn(|l| {
+            let hover = plants[l].model.total_mass(plants[l].payload_kg) * 9.81 / 4.0;
+            Inputs {
+                rotor: std::array::from_fn(|_| hover * (1.0 + 0.1 * rng.next())),
+                joint: [rng.next(), 0.5 * rng.next()],
+            }
+            .saturated(plants[l].model)
+        });
+        let ext: [Wrench; 4] = std::array::from_fn(|l| Wrench {
+            force_world: Vector3::new(0.2 * rng.next(), 0.0, 0.1 * l as f64),
+            torque_world: Vector3::zeros(),
+        });
+        // One env: the baseline build of the generic step against `rk4_step`'s dispatch.
+        for l in 0..4 {
+            let a = [u[l]; 3].map(Actuation::from);
+            let (base, ok) = rk4_step_of(
+                &plants[l],
+                &x[l].0,
+                &a,
+                &ExtWrench::from(&ext[l]),
+                1e-3,
+                true,
+            );
+            let dispatched = rk4_step(
+                plants[l].model,
+                plants[l].payload_kg,
+                &x[l],
+                |_| u[l],
+                &ext[l],
+                1e-3,
+                true,
+            )
+            .unwrap();
+            assert!(ok, "step {k}, env {l}");
+            assert_eq!(bits(&State(base)), bits(&dispatched), "step {k}, env {l}");
+        }
+        // The group: the same for its lanes.
+        let (base, _) = rk4_step_of(
+            &group,
+            &to_lanes(&x),
+            &[actuation(&u); 3],
+            &ext_wrench(&ext),
+            1e-3,
+            true,
+        );
+        let dispatched = rk4_step_group(&group, &x, |_| u, &ext, 1e-3, true);
+        for l in 0..4 {
+            let d = dispatched[l].unwrap();
+            assert_eq!(bits(&lane_state(&base, l)), bits(&d), "step {k}, lane {l}");
+            x[l] = d;
+        }
+    }
+}

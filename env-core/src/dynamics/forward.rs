@@ -234,8 +234,9 @@ fn rk4_with<T: Real>(
 /// straight-line code (one env's, 52 KB), which no instruction cache holds, so every step
 /// fetched its code again.
 ///
-/// The crate's only `unsafe`: calling a `#[target_feature]` function, which is sound once the
-/// feature is detected on the running CPU.
+/// The crate's `unsafe` is of this one kind (here and in [`crate::math::sin_cos_lanes_avx2`]):
+/// calling a `#[target_feature]` function, which is sound once the feature is detected on the
+/// running CPU.
 #[allow(unsafe_code)]
 #[inline]
 pub fn rk4_dispatch<T: Real, P: Plant<T>>(
