@@ -126,7 +126,7 @@ bench-python: python
 	$(VPY) bench/bench_python.py
 
 # The README's Performance block: physics and env steps/s against MuJoCo, N = 1 ... 4096, 1 and
-# 2 threads, in one run (about 5 min; run it on an otherwise idle machine).
+# 2 threads, in one run (about 16 min on the AMD EPYC; run it on an otherwise idle machine).
 bench-scaling: python
 	$(VPY) bench/bench_scaling.py --runs 5 --readme --json $(RESULTS)/bench-scaling.json
 

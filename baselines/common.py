@@ -118,11 +118,11 @@ def versions() -> dict[str, str]:
         "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
         # The same command trains other weights under another torch or on another CPU (session
         # 22: the demo against models/reach-dob-scratch, trained under torch 2.15).
-        "cpu": _cpu_model(),
+        "cpu": cpu_model(),
     }
 
 
-def _cpu_model() -> str:
+def cpu_model() -> str:
     """The CPU's model name (Linux: /proc/cpuinfo), else what `platform` knows."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

@@ -48,7 +48,10 @@ from mujoco import rollout as mj_rollout  # noqa: E402
 import quadmanip  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 from bench_python import mjcf_from_urdf  # noqa: E402
+
+from baselines.common import cpu_model  # noqa: E402  (the ratios depend on the CPU)
 
 ROOT = Path(__file__).resolve().parents[1]
 PHYSICS_PER_ENV_STEP = 20
@@ -371,7 +374,7 @@ def main() -> None:
     result = {
         "commit": commit(),
         "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "machine": f"{cpu_model()} ({platform.machine()}), {os.cpu_count()} cores",
         "sizes": sizes,
         "runs": len(runs),
         **median_of(runs),
