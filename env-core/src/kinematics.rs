@@ -114,6 +114,18 @@ impl EulerTrig {
         }
     }
 
+    /// [`EulerTrig::of`] for code compiled for AVX2: the three angles in one AVX2 pass
+    /// ([`math::sin_cos_lanes_avx2`]), the same bits.
+    #[inline(always)]
+    pub fn of_avx2(q: &[f64; 8]) -> Self {
+        let (s, c) = math::sin_cos_lanes_avx2([q[3], q[4], q[5], 0.0]);
+        Self {
+            phi: (s[0], c[0]),
+            theta: (s[1], c[1]),
+            psi: (s[2], c[2]),
+        }
+    }
+
     /// [`rot_zyx`] of these angles, bit for bit.
     #[inline]
     pub fn rot_zyx(&self) -> Matrix3<f64> {

@@ -298,6 +298,21 @@ pub struct DobController {
     psi_unwrapped: f64,
 }
 
+/// What one [`DobController`] call is asked for: its entry points' arguments.
+#[derive(Clone, Copy)]
+enum Demand<'a> {
+    /// [`DobController::step`]: the ζ reference `(ζ_ref, ζ̇_ref, ζ̈_ref)`.
+    Track(&'a ([f64; 6], [f64; 6], [f64; 6])),
+    /// [`DobController::step_residual`]: the reference, the ζ residual and the σ one.
+    Residual(
+        &'a ([f64; 6], [f64; 6], [f64; 6]),
+        &'a [f64; 6],
+        Option<&'a [f64; 2]>,
+    ),
+    /// [`DobController::step_acceleration`]: the ζ desired accelerations.
+    Acceleration(&'a [f64; 6]),
+}
+
 /// Gravity load `G(q)` in the paper's coordinates for the nominal model (used as the DOB's
 /// hover value at reset).
 pub fn gravity_load_paper(model: &Model, payload_kg: f64, q: &[f64; 8]) -> [f64; 8] {
@@ -373,8 +388,7 @@ impl DobController {
         zeta_ref: &([f64; 6], [f64; 6], [f64; 6]),
         dt: f64,
     ) -> DobOutput {
-        let qdd = self.outer(q_meas, zeta_ref, dt);
-        self.inner_loops(model, q_meas, &qdd, None, dt)
+        self.call(model, q_meas, Demand::Track(zeta_ref), dt)
     }
 
     /// [`DobController::step`] with `residual` added to the outer PD's q̈_des before the
@@ -389,11 +403,78 @@ impl DobController {
         sigma_residual: Option<&[f64; 2]>,
         dt: f64,
     ) -> DobOutput {
-        let mut qdd = self.outer(q_meas, zeta_ref, dt);
-        for (q, r) in qdd.iter_mut().zip(residual) {
-            *q += r;
+        let demand = Demand::Residual(zeta_ref, residual, sigma_residual);
+        self.call(model, q_meas, demand, dt)
+    }
+
+    /// One call from externally given ζ desired accelerations (the `dob` action mode).
+    pub fn step_acceleration(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        qdd_des_zeta: &[f64; 6],
+        dt: f64,
+    ) -> DobOutput {
+        self.call(model, q_meas, Demand::Acceleration(qdd_des_zeta), dt)
+    }
+
+    /// One call, in code compiled for AVX2 where the CPU has it ([`Self::call_avx2`]),
+    /// otherwise for the baseline: the same IEEE operations either way, so the same bits.
+    #[inline]
+    fn call(&mut self, model: &Model, q_meas: &[f64; 8], demand: Demand<'_>, dt: f64) -> DobOutput {
+        avx2_or!(
+            self.call_avx2(model, q_meas, demand, dt),
+            self.call_with(model, q_meas, demand, &EulerTrig::of(q_meas), dt)
+        )
+    }
+
+    /// [`Self::call_with`] compiled for AVX2, the angles' three sines and cosines in one
+    /// AVX2 pass ([`EulerTrig::of_avx2`]): a third fewer instructions than the baseline
+    /// build, whose scalar `sin_cos` were a quarter of the call's, and three-operand forms
+    /// in place of the SSE2 register copies.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    fn call_avx2(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        demand: Demand<'_>,
+        dt: f64,
+    ) -> DobOutput {
+        self.call_with(model, q_meas, demand, &EulerTrig::of_avx2(q_meas), dt)
+    }
+
+    /// The call of `demand`, `trig` being [`EulerTrig::of`]`(q_meas)`.
+    #[inline(always)]
+    fn call_with(
+        &mut self,
+        model: &Model,
+        q_meas: &[f64; 8],
+        demand: Demand<'_>,
+        trig: &EulerTrig,
+        dt: f64,
+    ) -> DobOutput {
+        match demand {
+            Demand::Track(zeta_ref) => {
+                let qdd = self.outer(q_meas, zeta_ref, dt);
+                self.inner_loops(model, q_meas, trig, &qdd, None, dt)
+            }
+            Demand::Residual(zeta_ref, residual, sigma_residual) => {
+                let mut qdd = self.outer(q_meas, zeta_ref, dt);
+                for (q, r) in qdd.iter_mut().zip(residual) {
+                    *q += r;
+                }
+                self.inner_loops(model, q_meas, trig, &qdd, sigma_residual, dt)
+            }
+            Demand::Acceleration(qdd_des_zeta) => {
+                let zeta = self.measured_zeta(q_meas);
+                for (ch, z) in self.zeta.iter_mut().zip(zeta) {
+                    ch.estimate_velocity(z, dt);
+                }
+                self.inner_loops(model, q_meas, trig, qdd_des_zeta, None, dt)
+            }
         }
-        self.inner_loops(model, q_meas, &qdd, sigma_residual, dt)
     }
 
     /// The velocity estimates' update and the outer PD of eq. (20).
@@ -419,21 +500,6 @@ impl DobController {
         qdd
     }
 
-    /// One call from externally given ζ desired accelerations (the `dob` action mode).
-    pub fn step_acceleration(
-        &mut self,
-        model: &Model,
-        q_meas: &[f64; 8],
-        qdd_des_zeta: &[f64; 6],
-        dt: f64,
-    ) -> DobOutput {
-        let zeta = self.measured_zeta(q_meas);
-        for (ch, z) in self.zeta.iter_mut().zip(zeta) {
-            ch.estimate_velocity(z, dt);
-        }
-        self.inner_loops(model, q_meas, qdd_des_zeta, None, dt)
-    }
-
     /// The ζ loops' DOBs from `qdd_des`, then the σ loop (with `sigma_residual` added after
     /// its PD, if any) and the mixer.
     #[inline]
@@ -441,6 +507,7 @@ impl DobController {
         &mut self,
         model: &Model,
         q_meas: &[f64; 8],
+        trig: &EulerTrig,
         qdd_des: &[f64; 6],
         sigma_residual: Option<&[f64; 2]>,
         dt: f64,
@@ -454,7 +521,7 @@ impl DobController {
             &mut self.sigma,
             model,
             q_meas,
-            &EulerTrig::of(q_meas),
+            trig,
             &tau_zeta,
             sigma_residual,
             dt,
@@ -712,6 +779,7 @@ fn sigma_loop_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::output_bits;
     use crate::kinematics::rot_zyx;
     use crate::rng::Rng;
 
@@ -763,6 +831,40 @@ mod tests {
             assert!((tau_dis - expect).abs() < 1e-9, "{tau_dis} vs {expect}");
             integral += g * tau_des * dt; // + g ∫ τ_des dt (after this call)
         }
+    }
+
+    /// The build a CPU without AVX2 runs (`call_with` and the baseline `EulerTrig::of`) gives
+    /// the dispatched call's bits (AVX2 on this CPU, if it has it) through every entry point,
+    /// on measurements that wander, jump, saturate the mixer and the tilt limit, and reach
+    /// angles of every quadrant.
+    #[test]
+    fn the_baseline_build_is_the_dispatched_one_bit_for_bit() {
+        let model = Model::qms();
+        let mut rng = Rng::new(31, 2);
+        let mut q = [0.1, -0.2, 1.0, 0.05, -0.03, 0.4, 1.3, 0.2];
+        let mut dispatched = DobController::new(DobGains::tuned(), &model, &q, 0.0).unwrap();
+        let mut baseline = dispatched.clone();
+        for k in 0..30_000 {
+            let jump = if k % 500 == 0 { 3.0 } else { 0.01 };
+            for v in &mut q {
+                *v += rng.uniform_in(-jump, jump);
+            }
+            let r: [[f64; 6]; 3] =
+                std::array::from_fn(|_| std::array::from_fn(|_| rng.uniform_in(-2.0, 2.0)));
+            let reference = (r[0], r[1], r[2]);
+            let residual = r[1];
+            let sigma_residual = [r[2][0], r[2][1]];
+            let demand = match k % 4 {
+                0 => Demand::Track(&reference),
+                1 => Demand::Residual(&reference, &residual, None),
+                2 => Demand::Residual(&reference, &residual, Some(&sigma_residual)),
+                _ => Demand::Acceleration(&residual),
+            };
+            let want = baseline.call_with(&model, &q, demand, &EulerTrig::of(&q), 1e-3);
+            let got = dispatched.call(&model, &q, demand, 1e-3);
+            assert_eq!(output_bits(&got), output_bits(&want), "call {k} at {q:?}");
+        }
+        assert_eq!(dispatched, baseline);
     }
 
     /// Eq. (17) is the small-angle inverse of the thrust direction: tilting to σ_ref makes

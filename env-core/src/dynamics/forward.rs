@@ -234,7 +234,8 @@ fn rk4_with<T: Real>(
 /// straight-line code (one env's, 52 KB), which no instruction cache holds, so every step
 /// fetched its code again.
 ///
-/// The crate's `unsafe` is of this one kind (here and in [`crate::math::sin_cos_lanes_avx2`]):
+/// The crate's `unsafe` is of this one kind (here, in [`crate::math::sin_cos_lanes_avx2`] and
+/// in the controllers' `avx2_or!`, [`crate::control::DobController::step`]):
 /// calling a `#[target_feature]` function, which is sound once the feature is detected on the
 /// running CPU.
 #[allow(unsafe_code)]
