@@ -429,9 +429,9 @@ impl DobController {
     }
 
     /// [`Self::call_with`] compiled for AVX2, the angles' three sines and cosines in one
-    /// AVX2 pass ([`EulerTrig::of_avx2`]): a third fewer instructions than the baseline
-    /// build, whose scalar `sin_cos` were a quarter of the call's, and three-operand forms
-    /// in place of the SSE2 register copies.
+    /// AVX2 pass ([`EulerTrig::of_avx2`]; in the baseline build they are scalar, 322 of the
+    /// call's 1 208 instructions), with three-operand forms in place of the SSE2 register
+    /// copies: 1.07–1.13× faster in criterion (docs/performance.md).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
@@ -834,37 +834,71 @@ mod tests {
     }
 
     /// The build a CPU without AVX2 runs (`call_with` and the baseline `EulerTrig::of`) gives
-    /// the dispatched call's bits (AVX2 on this CPU, if it has it) through every entry point,
-    /// on measurements that wander, jump, saturate the mixer and the tilt limit, and reach
-    /// angles of every quadrant.
+    /// the dispatched call's bits (AVX2 on this CPU, if it has it) through every entry point:
+    /// the controller flying the plant along quintics (mostly unsaturated), its measurement
+    /// knocked by up to a metre or radian every 1000 calls (the mixer and the tilt limit
+    /// saturate until it recovers) and, when the plant diverges, the sim and the
+    /// controller's twin started again.
     #[test]
     fn the_baseline_build_is_the_dispatched_one_bit_for_bit() {
+        use crate::control::ZetaTrajectory;
+        use crate::dynamics::{State, Wrench};
+        use crate::sim::{Sim, SimConfig};
+        use nalgebra::Vector3;
+
         let model = Model::qms();
-        let mut rng = Rng::new(31, 2);
-        let mut q = [0.1, -0.2, 1.0, 0.05, -0.03, 0.4, 1.3, 0.2];
-        let mut dispatched = DobController::new(DobGains::tuned(), &model, &q, 0.0).unwrap();
+        let rest = State::at_rest(Vector3::new(0.0, 0.0, 1.0), 0.0, [1.3, 0.2]);
+        let config = SimConfig::default();
+        let mut sim = Sim::new(std::sync::Arc::new(Model::qms()), config, rest).unwrap();
+        let start = |q: &[f64; 8]| DobController::new(DobGains::tuned(), &model, q, 0.0).unwrap();
+        let mut dispatched = start(&sim.state().q_paper());
         let mut baseline = dispatched.clone();
+        let mut rng = Rng::new(31, 2);
+        let (mut saturated, mut tilted, mut restarts) = (0, 0, 0);
+        let mut traj = ZetaTrajectory::new([0.0, 0.0, 1.0, 0.0, 1.3, 0.2], [0.0; 6], 0.0, 1.0);
         for k in 0..30_000 {
-            let jump = if k % 500 == 0 { 3.0 } else { 0.01 };
-            for v in &mut q {
-                *v += rng.uniform_in(-jump, jump);
+            let t = f64::from(k) * 1e-3;
+            if k % 2000 == 0 {
+                let to = std::array::from_fn(|i| {
+                    [0.0, 0.0, 1.0, 0.0, 1.3, 0.2][i] + rng.uniform_in(-0.5, 0.5)
+                });
+                traj = ZetaTrajectory::new(traj.eval(t).0, to, t, 1.5);
             }
-            let r: [[f64; 6]; 3] =
-                std::array::from_fn(|_| std::array::from_fn(|_| rng.uniform_in(-2.0, 2.0)));
-            let reference = (r[0], r[1], r[2]);
-            let residual = r[1];
-            let sigma_residual = [r[2][0], r[2][1]];
+            let mut q = sim.state().q_paper();
+            if k % 1000 == 500 {
+                for v in &mut q {
+                    *v += rng.uniform_in(-1.0, 1.0);
+                }
+            }
+            let reference = traj.eval(t);
+            let residual: [f64; 6] = std::array::from_fn(|_| rng.uniform_in(-0.5, 0.5));
+            let sigma_residual = [rng.uniform_in(-0.5, 0.5), rng.uniform_in(-0.5, 0.5)];
             let demand = match k % 4 {
                 0 => Demand::Track(&reference),
                 1 => Demand::Residual(&reference, &residual, None),
                 2 => Demand::Residual(&reference, &residual, Some(&sigma_residual)),
-                _ => Demand::Acceleration(&residual),
+                _ => Demand::Acceleration(&reference.2),
             };
             let want = baseline.call_with(&model, &q, demand, &EulerTrig::of(&q), 1e-3);
             let got = dispatched.call(&model, &q, demand, 1e-3);
             assert_eq!(output_bits(&got), output_bits(&want), "call {k} at {q:?}");
+            saturated += usize::from(got.rotor_saturated);
+            tilted += usize::from(got.tilt_limited);
+            if sim.step(&got.inputs, &Wrench::default()).is_err() {
+                sim.reset(rest, t).unwrap();
+                dispatched = start(&sim.state().q_paper());
+                baseline = dispatched.clone();
+                restarts += 1;
+            }
         }
         assert_eq!(dispatched, baseline);
+        // The mixer's and the tilt limit's branches were taken, and not on every call.
+        assert!(
+            saturated > 20 && saturated < 20_000,
+            "{saturated} saturated"
+        );
+        assert!(tilted > 20 && tilted < 20_000, "{tilted} tilt-limited");
+        assert!(restarts < 10, "{restarts} restarts");
     }
 
     /// Eq. (17) is the small-angle inverse of the thrust direction: tilting to σ_ref makes

@@ -3,10 +3,10 @@
 //! rotor mixer.
 
 /// `return $avx2` — a call of a function compiled for AVX2 (`#[target_feature(enable =
-/// "avx2")]`) — on a CPU with AVX2, otherwise `$base`. The controllers' calls run in AVX2
-/// builds this way: the same IEEE operations as the baseline build (Rust never fuses a
-/// multiply-add), so the same bits, in fewer instructions (three-operand forms, and the
-/// angles' sines and cosines in one AVX2 pass, [`crate::kinematics::EulerTrig::of_avx2`]).
+/// "avx2")]`) — on a CPU with AVX2, otherwise `$base`. The DOB controller's call runs in an
+/// AVX2 build this way: the same IEEE operations as the baseline build (Rust never fuses a
+/// multiply-add), so the same bits, in three-operand forms and with the angles' sines and
+/// cosines in one AVX2 pass ([`crate::kinematics::EulerTrig::of_avx2`]).
 macro_rules! avx2_or {
     ($avx2:expr, $base:expr) => {{
         #[cfg(target_arch = "x86_64")]
