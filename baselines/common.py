@@ -122,12 +122,21 @@ def versions() -> dict[str, str]:
     }
 
 
-def cpu_model() -> str:
-    """The CPU's model name (Linux: /proc/cpuinfo), else what `platform` knows."""
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU's model name with its family, model and stepping (Linux: /proc/cpuinfo; a
+    virtual machine's name alone, such as "AMD EPYC", does not tell two generations apart),
+    else what `platform` knows."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        fields: dict[str, str] = {}
+        for line in cpuinfo.read_text().splitlines():
+            if not line.strip():
+                break  # the first processor's block is enough
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+        if "model name" in fields:
+            names = {"cpu family": "family", "model": "model", "stepping": "stepping"}
+            ids = ", ".join(f"{short} {fields[k]}" for k, short in names.items() if k in fields)
+            return fields["model name"] + (f" ({ids})" if ids else "")
     except OSError:
         pass
     return platform.processor() or "?"

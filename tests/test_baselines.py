@@ -405,3 +405,20 @@ def test_linear_schedules_decay_to_zero_and_bad_ones_are_named():
     for bad in ("lin_x", "3e-4", "lin_-1", "lin_nan"):
         with pytest.raises(UsageError, match=f"`clip_range`: expected a number or 'lin_X' with X > 0, got '{bad}'"):
             schedule("clip_range", bad)
+
+
+def test_the_recorded_cpu_names_its_family_model_and_stepping(tmp_path):
+    """A VM's model name alone ("AMD EPYC") does not tell CPU generations apart: runs and
+    bench JSONs record the first processor's family, model and stepping with it."""
+    import platform
+
+    from baselines.common import cpu_model
+
+    info = tmp_path / "cpuinfo"
+    block = "processor\t: {n}\nvendor_id\t: AuthenticAMD\ncpu family\t: {f}\nmodel\t\t: 2\nmodel name\t: AMD EPYC\nstepping\t: 1\n"
+    info.write_text(block.format(n=0, f=26) + "\n" + block.format(n=1, f=25))
+    assert cpu_model(info) == "AMD EPYC (family 26, model 2, stepping 1)"
+    info.write_text("processor\t: 0\nmodel name\t: Some CPU\n")
+    assert cpu_model(info) == "Some CPU"
+    info.write_text("processor\t: 0\nBogoMIPS\t: 50.00\n")  # no model name (some ARM kernels)
+    assert cpu_model(info) == (platform.processor() or "?")
