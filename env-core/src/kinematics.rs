@@ -106,19 +106,19 @@ impl EulerTrig {
     #[inline]
     pub fn of(q: &[f64; 8]) -> Self {
         // One pass over four lanes (the fourth unused): each lane is `math::sin_cos` of it.
-        let (s, c) = math::sin_cos_lanes([q[3], q[4], q[5], 0.0]);
-        Self {
-            phi: (s[0], c[0]),
-            theta: (s[1], c[1]),
-            psi: (s[2], c[2]),
-        }
+        Self::of_lanes(math::sin_cos_lanes([q[3], q[4], q[5], 0.0]))
     }
 
     /// [`EulerTrig::of`] for code compiled for AVX2: the three angles in one AVX2 pass
     /// ([`math::sin_cos_lanes_avx2`]), the same bits.
     #[inline(always)]
     pub fn of_avx2(q: &[f64; 8]) -> Self {
-        let (s, c) = math::sin_cos_lanes_avx2([q[3], q[4], q[5], 0.0]);
+        Self::of_lanes(math::sin_cos_lanes_avx2([q[3], q[4], q[5], 0.0]))
+    }
+
+    /// From the lanes `(sin, cos)` of `[φ, θ, ψ, ·]`.
+    #[inline(always)]
+    fn of_lanes((s, c): ([f64; 4], [f64; 4])) -> Self {
         Self {
             phi: (s[0], c[0]),
             theta: (s[1], c[1]),

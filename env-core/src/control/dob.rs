@@ -419,13 +419,19 @@ impl DobController {
     }
 
     /// One call, in code compiled for AVX2 where the CPU has it ([`Self::call_avx2`]),
-    /// otherwise for the baseline: the same IEEE operations either way, so the same bits.
+    /// otherwise for the baseline: the same IEEE operations either way (Rust never fuses a
+    /// multiply-add), so the same bits.
+    #[allow(unsafe_code)]
     #[inline]
     fn call(&mut self, model: &Model, q_meas: &[f64; 8], demand: Demand<'_>, dt: f64) -> DobOutput {
-        avx2_or!(
-            self.call_avx2(model, q_meas, demand, dt),
-            self.call_with(model, q_meas, demand, &EulerTrig::of(q_meas), dt)
-        )
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                return unsafe { self.call_avx2(model, q_meas, demand, dt) };
+            }
+        }
+        self.call_with(model, q_meas, demand, &EulerTrig::of(q_meas), dt)
     }
 
     /// [`Self::call_with`] compiled for AVX2, the angles' three sines and cosines in one
@@ -779,7 +785,6 @@ fn sigma_loop_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::output_bits;
     use crate::kinematics::rot_zyx;
     use crate::rng::Rng;
 
@@ -831,6 +836,30 @@ mod tests {
             assert!((tau_dis - expect).abs() < 1e-9, "{tau_dis} vs {expect}");
             integral += g * tau_des * dt; // + g ∫ τ_des dt (after this call)
         }
+    }
+
+    /// Every float of an output, as bits (so that −0 and NaN payloads count).
+    fn output_bits(o: &DobOutput) -> Vec<u64> {
+        let floats = o
+            .inputs
+            .rotor
+            .iter()
+            .chain(&o.inputs.joint)
+            .chain(&o.tau_zeta);
+        let floats = floats
+            .chain(&o.tau_sigma)
+            .chain(&o.sigma_ref)
+            .chain(&o.qdd_des_zeta);
+        let flags = [
+            o.rotor_saturated,
+            o.tilt_limited,
+            o.joint_saturated[0],
+            o.joint_saturated[1],
+        ];
+        floats
+            .map(|v| v.to_bits())
+            .chain(flags.map(u64::from))
+            .collect()
     }
 
     /// The build a CPU without AVX2 runs (`call_with` and the baseline `EulerTrig::of`) gives

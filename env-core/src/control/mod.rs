@@ -2,25 +2,6 @@
 //! Fig. 3 / eqs. (15)–(21) with its σ loop (eq. 17), the FMRLC comparison controller, and the
 //! rotor mixer.
 
-/// `return $avx2` — a call of a function compiled for AVX2 (`#[target_feature(enable =
-/// "avx2")]`) — on a CPU with AVX2, otherwise `$base`. The DOB controller's call runs in an
-/// AVX2 build this way: the same IEEE operations as the baseline build (Rust never fuses a
-/// multiply-add), so the same bits, in three-operand forms and with the angles' sines and
-/// cosines in one AVX2 pass ([`crate::kinematics::EulerTrig::of_avx2`]).
-macro_rules! avx2_or {
-    ($avx2:expr, $base:expr) => {{
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                #[allow(unsafe_code)]
-                return unsafe { $avx2 };
-            }
-        }
-        $base
-    }};
-}
-
 pub mod dob;
 pub mod fmrlc;
 pub mod mixer;
@@ -197,29 +178,4 @@ impl Controller {
             Controller::Fmrlc(c) => c.zeta_velocity(),
         }
     }
-}
-
-/// Every float of an output, as bits (so that −0 and NaN payloads count).
-#[cfg(test)]
-pub(crate) fn output_bits(o: &DobOutput) -> Vec<u64> {
-    let floats = o
-        .inputs
-        .rotor
-        .iter()
-        .chain(&o.inputs.joint)
-        .chain(&o.tau_zeta);
-    let floats = floats
-        .chain(&o.tau_sigma)
-        .chain(&o.sigma_ref)
-        .chain(&o.qdd_des_zeta);
-    let flags = [
-        o.rotor_saturated,
-        o.tilt_limited,
-        o.joint_saturated[0],
-        o.joint_saturated[1],
-    ];
-    floats
-        .map(|v| v.to_bits())
-        .chain(flags.map(u64::from))
-        .collect()
 }

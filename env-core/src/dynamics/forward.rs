@@ -235,7 +235,7 @@ fn rk4_with<T: Real>(
 /// fetched its code again.
 ///
 /// The crate's `unsafe` is of this one kind (here, in [`crate::math::sin_cos_lanes_avx2`] and
-/// in the controllers' `avx2_or!`, [`crate::control::DobController::step`]):
+/// in the DOB controller's call, [`crate::control::DobController::step`]):
 /// calling a `#[target_feature]` function, which is sound once the feature is detected on the
 /// running CPU.
 #[allow(unsafe_code)]
